@@ -1,0 +1,18 @@
+# The two commands of the README:
+#   make run    the default experiment end to end (installs what is missing first)
+#   make test   the test suite (installs what is missing first)
+# Always Debian's interpreter: YADE lives there, the python3 first on PATH may not see it.
+PY      := /usr/bin/python3
+SCENE   ?= experiments/scenes/reference.toml
+OUT     ?= results/reference
+
+.PHONY: setup run test
+
+setup:
+	@bash tools/setup.sh
+
+run: setup
+	OMP_NUM_THREADS=1 $(PY) experiments/deposit.py --scene $(SCENE) --out $(OUT)
+
+test: setup
+	OMP_NUM_THREADS=1 $(PY) -m pytest -q -p no:cacheprovider tests

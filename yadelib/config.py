@@ -1,0 +1,645 @@
+"""The scene: one typed, validated configuration that YADE, LAMMPS and analysis all read.
+
+A scene is written as a TOML file (read with ``tomllib``) and held as a frozen
+:class:`Scene` dataclass.  Loading validates every field before anything runs; a
+bad value raises :class:`ConfigError` whose message names the field, the value
+and what is allowed.  ``save_scene`` writes TOML back so that
+``load -> save -> load`` gives an equal object.
+
+All quantities are SI: lengths in m, times in s, moduli in Pa, densities in
+kg/m^3.  The floor of the box is the plane z = 0; the box spans
+[0, length_x] x [0, length_y] x [0, height].
+
+Example (the reference scene of the seed, see ``experiments/scenes/reference.toml``)::
+
+    name = "reference"
+    seed = 1
+    [materials.PA12_soft]
+    base = "PA12"
+    youngs_modulus = 1.7e6
+    [[powder.components]]
+    material = "PA12_soft"
+    size_distribution = {kind = "discrete", basis = "number",
+                         diameters = [35e-6, 40e-6, 45e-6, 50e-6, 55e-6, 60e-6, 65e-6],
+                         fractions = [0.037, 0.111, 0.217, 0.270, 0.217, 0.111, 0.037]}
+    [box]
+    kind = "periodic"
+    length_x = 500e-6
+    length_y = 500e-6
+    height = 2.5e-3
+    [insertion]
+    z_bottom = 850e-6
+    z_top = 1350e-6
+    group_size = 200
+    target_kind = "particles"
+    target_value = 1600
+"""
+from __future__ import annotations
+
+import copy
+import dataclasses
+import hashlib
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from typing import Any, Optional, Union
+
+from .fileio import atomic_write
+from .materials import CATALOGUE, TABLE_3_1_FRICTION, TABLE_3_1_RESTITUTION
+
+
+class ConfigError(ValueError):
+    """A scene field has a bad value.  ``field`` is its dotted path."""
+
+    def __init__(self, field_path: str, value: Any, allowed: str):
+        self.field = field_path
+        self.value = value
+        self.allowed = allowed
+        super().__init__(f"scene field '{field_path}' = {value!r}: {allowed}")
+
+
+# --------------------------------------------------------------------------- dataclasses
+
+
+@dataclass(frozen=True)
+class Material:
+    """Solid and contact properties of one material (SI).
+
+    density [kg/m^3], youngs_modulus E [Pa], poisson_ratio nu [-],
+    restitution e in (0, 1] (normal coefficient of restitution, Table 3.1),
+    friction mu >= 0 (Coulomb coefficient, Table 3.1)."""
+
+    name: str
+    density: float
+    youngs_modulus: float
+    poisson_ratio: float
+    restitution: float = TABLE_3_1_RESTITUTION
+    friction: float = TABLE_3_1_FRICTION
+    source: str = ""
+
+    @property
+    def shear_modulus(self) -> float:
+        """G = E / (2 (1 + nu)) [Pa]."""
+        return self.youngs_modulus / (2.0 * (1.0 + self.poisson_ratio))
+
+
+@dataclass(frozen=True)
+class SizeDistribution:
+    """A particle size distribution of diameters [m].
+
+    kind:
+      - ``discrete``: ``diameters`` with ``fractions`` (the seed's "frequency distribution");
+      - ``normal`` / ``lognormal``: ``mean`` and ``std`` of the diameter, truncated to
+        [``d_min``, ``d_max``];
+      - ``d10_d50_d90``: the three quantiles of a powder data sheet, truncated to
+        [``d_min``, ``d_max``] (log-normal on each side of D50, exact at the three quantiles).
+    basis: ``number`` or ``volume``: what the fractions (or the distribution) count.
+    """
+
+    kind: str
+    basis: str = "number"
+    diameters: tuple = ()
+    fractions: tuple = ()
+    mean: float = 0.0
+    std: float = 0.0
+    d_min: float = 0.0
+    d_max: float = 0.0
+    d10: float = 0.0
+    d50: float = 0.0
+    d90: float = 0.0
+
+
+@dataclass(frozen=True)
+class Component:
+    """One powder component: a material and its size distribution.
+
+    ``fraction`` is the component's share of the mixture, by number or by volume as
+    ``Powder.fraction_basis`` says."""
+
+    material: str
+    size_distribution: SizeDistribution
+    fraction: float = 1.0
+    name: str = ""
+
+
+@dataclass(frozen=True)
+class Powder:
+    components: tuple
+    fraction_basis: str = "number"
+
+
+@dataclass(frozen=True)
+class Box:
+    """The box: ``periodic`` in x and y with a floor at z = 0, or ``walled`` (floor and four
+    side walls).  Lengths [m].  ``wall_material`` defaults to the first component's material."""
+
+    kind: str
+    length_x: float
+    length_y: float
+    height: float
+    wall_material: str = ""
+
+
+@dataclass(frozen=True)
+class Insertion:
+    """Timed insertion of groups into a volume above the bed (seed Fig. 3.3).
+
+    The insertion volume spans the box area (less one r_max from side walls) and heights
+    [z_bottom, z_top] [m].  With ``follow_surface`` the volume is moved so that its bottom
+    stays ``surface_gap`` [m] above the current bed surface (same thickness).
+    ``interval`` [s] between groups; ``"auto"`` inserts the next group as soon as every
+    particle of the previous one has fallen below z_bottom.
+    ``target_kind``: ``particles`` (a count), ``solid_volume`` [m^3], or ``bed_height`` [m]
+    (converted to a count with ``assumed_packing_fraction``).
+    ``velocity`` [m/s] is the dropping velocity (Table 3.1: 0)."""
+
+    z_bottom: float
+    z_top: float
+    group_size: int
+    target_kind: str
+    target_value: float
+    interval: Union[float, str] = "auto"
+    follow_surface: bool = False
+    surface_gap: float = 0.0
+    velocity: float = 0.0
+    assumed_packing_fraction: float = 0.58
+    max_attempts: int = 200
+
+
+@dataclass(frozen=True)
+class Contact:
+    """Contact law: ``hertz_mindlin`` (seed eq. 3.2-3.3) or ``viscoelastic``.
+
+    ``contact_time`` [s] is used by the viscoelastic law only; 0 means "the Hertz contact
+    time of two mean particles at the reference impact speed", so that both laws are
+    equally stiff on average.  ``reference_speed`` [m/s] (0: the speed of a fall from
+    the middle of the insertion volume) is used where a law needs one speed."""
+
+    law: str = "hertz_mindlin"
+    contact_time: float = 0.0
+    reference_speed: float = 0.0
+
+
+@dataclass(frozen=True)
+class TimeStep:
+    """Time step rule: ``rayleigh``: fraction x T_R of the smallest particle;
+    ``contact_time``: fraction x t_c (viscoelastic); ``fixed``: ``value`` [s]."""
+
+    rule: str = "rayleigh"
+    fraction: float = 0.1
+    value: float = 0.0
+
+
+@dataclass(frozen=True)
+class Stopping:
+    """The run is settled when all particles are in and
+    KE* = (translational + rotational KE) / (N m_mean g d_mean) < ke_threshold.
+    ``max_time`` [s] of simulated time ends the run as "not settled";
+    ``check_interval`` [s] of simulated time between checks and progress lines."""
+
+    ke_threshold: float = 1e-4
+    max_time: float = 1.0
+    check_interval: float = 1e-3
+
+
+@dataclass(frozen=True)
+class Checks:
+    """Invariants checked during a run.  ``max_overlap_fraction``: largest allowed overlap /
+    diameter of the smaller particle; ``track_energy``: YADE's energy balance (costs time)."""
+
+    max_overlap_fraction: float = 0.05
+    track_energy: bool = False
+    threads: int = 1
+
+
+@dataclass(frozen=True)
+class Scene:
+    name: str
+    materials: dict
+    powder: Powder
+    box: Box
+    insertion: Insertion
+    seed: int = 1
+    gravity: float = 9.81
+    contact: Contact = field(default_factory=Contact)
+    time_step: TimeStep = field(default_factory=TimeStep)
+    stopping: Stopping = field(default_factory=Stopping)
+    checks: Checks = field(default_factory=Checks)
+
+    # ---------------------------------------------------------------- derived values
+    @property
+    def wall_material(self) -> Material:
+        return self.materials[self.box.wall_material]
+
+    @property
+    def material_names(self) -> list:
+        """Material names in a fixed order; a bed's ``material_ids`` index this list."""
+        return sorted(self.materials)
+
+    def material_index(self, name: str) -> int:
+        return self.material_names.index(name)
+
+    def to_dict(self) -> dict:
+        return scene_to_dict(self)
+
+    def identity(self) -> str:
+        """A short hash of the canonical parameters (sorted-key JSON): the run id."""
+        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+    def with_overrides(self, overrides: dict) -> "Scene":
+        """A new validated scene with dotted-path overrides, e.g.
+        ``{"materials.PA12_soft.friction": 0.3, "insertion.group_size": 100}``."""
+        data = self.to_dict()
+        for path, value in overrides.items():
+            _set_path(data, path, value)
+        return scene_from_dict(data)
+
+
+# --------------------------------------------------------------------------- parsing
+
+_SECTIONS = {
+    "powder": Powder, "box": Box, "insertion": Insertion, "contact": Contact,
+    "time_step": TimeStep, "stopping": Stopping, "checks": Checks,
+}
+
+
+def _set_path(data: dict, path: str, value):
+    keys = path.split(".")
+    node = data
+    for i, key in enumerate(keys[:-1]):
+        if isinstance(node, list):
+            try:
+                node = node[int(key)]
+            except (ValueError, IndexError):
+                raise ConfigError(".".join(keys[: i + 1]), key, "no such list element")
+        else:
+            if key not in node or not isinstance(node[key], (dict, list)):
+                node[key] = {}
+            node = node[key]
+    if isinstance(node, list):
+        node[int(keys[-1])] = value
+    else:
+        node[keys[-1]] = value
+
+
+def _check_keys(cls, data: dict, where: str, ignore=()):
+    if not isinstance(data, dict):
+        raise ConfigError(where, data, "must be a table")
+    names = {f.name for f in fields(cls)}
+    for key in data:
+        if key not in names and key not in ignore:
+            raise ConfigError(f"{where}.{key}" if where else key, data[key],
+                              f"unknown key; allowed keys: {', '.join(sorted(names - {'name'} if cls is Material else names))}")
+    for f in fields(cls):
+        required = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+        if required and f.name not in data and f.name not in ignore:
+            raise ConfigError(f"{where}.{f.name}" if where else f.name, None, "required key is missing")
+
+
+def _number(path, value, *, integer=False):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(path, value, "must be a number")
+    if integer:
+        if isinstance(value, float) and not value.is_integer():
+            raise ConfigError(path, value, "must be a whole number")
+        return int(value)
+    if not math.isfinite(value):
+        raise ConfigError(path, value, "must be finite")
+    return float(value)
+
+
+def _positive(path, value, *, integer=False):
+    v = _number(path, value, integer=integer)
+    if v <= 0:
+        raise ConfigError(path, value, "must be > 0")
+    return v
+
+
+def _choice(path, value, allowed):
+    if value not in allowed:
+        raise ConfigError(path, value, f"must be one of {', '.join(repr(a) for a in allowed)}")
+    return value
+
+
+def _material(name: str, data: dict) -> Material:
+    where = f"materials.{name}"
+    data = dict(data)
+    base = data.pop("base", None)
+    values = {}
+    if base is not None:
+        if base not in CATALOGUE:
+            raise ConfigError(f"{where}.base", base, f"must be one of the catalogue: {', '.join(CATALOGUE)}")
+        values.update(CATALOGUE[base])
+    _check_keys(Material, data, where, ignore=("name", "density", "youngs_modulus", "poisson_ratio"))
+    values.update(data)
+    for key in ("density", "youngs_modulus", "poisson_ratio"):
+        if key not in values:
+            raise ConfigError(f"{where}.{key}", None, "required key is missing (or give base = a catalogue name)")
+    values["name"] = name
+    values["density"] = _positive(f"{where}.density", values["density"])
+    values["youngs_modulus"] = _positive(f"{where}.youngs_modulus", values["youngs_modulus"])
+    nu = _number(f"{where}.poisson_ratio", values["poisson_ratio"])
+    if not -1.0 < nu < 0.5:
+        raise ConfigError(f"{where}.poisson_ratio", nu, "must be in (-1, 0.5)")
+    values["poisson_ratio"] = nu
+    e = _number(f"{where}.restitution", values.get("restitution", TABLE_3_1_RESTITUTION))
+    if not 0.0 < e <= 1.0:
+        raise ConfigError(f"{where}.restitution", e, "must be in (0, 1]")
+    values["restitution"] = e
+    mu = _number(f"{where}.friction", values.get("friction", TABLE_3_1_FRICTION))
+    if mu < 0:
+        raise ConfigError(f"{where}.friction", mu, "must be >= 0")
+    values["friction"] = mu
+    values["source"] = str(values.get("source", ""))
+    if base is not None and "base" not in values["source"]:
+        overridden = sorted(k for k in data if k in ("density", "youngs_modulus", "poisson_ratio"))
+        note = f"catalogue {base}" + (f", overridden: {', '.join(overridden)}" if overridden else "")
+        values["source"] = f"{note}; {CATALOGUE[base]['source']}" if not data.get("source") else values["source"]
+    return Material(**values)
+
+
+def _size_distribution(where: str, data: dict) -> SizeDistribution:
+    _check_keys(SizeDistribution, data, where)
+    kind = _choice(f"{where}.kind", data["kind"], ("discrete", "normal", "lognormal", "d10_d50_d90"))
+    basis = _choice(f"{where}.basis", data.get("basis", "number"), ("number", "volume"))
+    values = dict(kind=kind, basis=basis)
+    if kind == "discrete":
+        for key in ("diameters", "fractions"):
+            if key not in data:
+                raise ConfigError(f"{where}.{key}", None, "required for kind = 'discrete'")
+            if not isinstance(data[key], (list, tuple)) or not data[key]:
+                raise ConfigError(f"{where}.{key}", data[key], "must be a non-empty list")
+        d = tuple(_positive(f"{where}.diameters[{i}]", x) for i, x in enumerate(data["diameters"]))
+        f = tuple(_number(f"{where}.fractions[{i}]", x) for i, x in enumerate(data["fractions"]))
+        if len(d) != len(f):
+            raise ConfigError(f"{where}.fractions", list(f), f"must have as many entries as diameters ({len(d)})")
+        if any(x < 0 for x in f):
+            raise ConfigError(f"{where}.fractions", list(f), "must all be >= 0")
+        if abs(sum(f) - 1.0) > 1e-6:
+            raise ConfigError(f"{where}.fractions", list(f), f"must sum to 1 (they sum to {sum(f):.6g})")
+        if len(set(d)) != len(d):
+            raise ConfigError(f"{where}.diameters", list(d), "must be distinct")
+        values.update(diameters=d, fractions=f)
+    else:
+        for key in ("d_min", "d_max"):
+            if key not in data:
+                raise ConfigError(f"{where}.{key}", None, f"required for kind = {kind!r} (truncation bound)")
+        dmin = _positive(f"{where}.d_min", data["d_min"])
+        dmax = _positive(f"{where}.d_max", data["d_max"])
+        if dmax <= dmin:
+            raise ConfigError(f"{where}.d_max", dmax, f"must be > d_min ({dmin})")
+        values.update(d_min=dmin, d_max=dmax)
+        if kind in ("normal", "lognormal"):
+            for key in ("mean", "std"):
+                if key not in data:
+                    raise ConfigError(f"{where}.{key}", None, f"required for kind = {kind!r}")
+            mean = _positive(f"{where}.mean", data["mean"])
+            std = _number(f"{where}.std", data["std"])
+            if std < 0:
+                raise ConfigError(f"{where}.std", std, "must be >= 0")
+            if kind == "lognormal" and std == 0:
+                raise ConfigError(f"{where}.std", std, "must be > 0 for a lognormal (use discrete for one size)")
+            if not dmin <= mean <= dmax:
+                raise ConfigError(f"{where}.mean", mean, f"must lie in [d_min, d_max] = [{dmin}, {dmax}]")
+            values.update(mean=mean, std=std)
+        else:
+            q = {}
+            for key in ("d10", "d50", "d90"):
+                if key not in data:
+                    raise ConfigError(f"{where}.{key}", None, "required for kind = 'd10_d50_d90'")
+                q[key] = _positive(f"{where}.{key}", data[key])
+            if not dmin < q["d10"] < q["d50"] < q["d90"] < dmax:
+                raise ConfigError(f"{where}.d50", q["d50"], "need d_min < d10 < d50 < d90 < d_max")
+            values.update(q)
+    return SizeDistribution(**values)
+
+
+def _powder(data: dict, materials: dict) -> Powder:
+    _check_keys(Powder, data, "powder")
+    basis = _choice("powder.fraction_basis", data.get("fraction_basis", "number"), ("number", "volume"))
+    comps = data["components"]
+    if not isinstance(comps, list) or not comps:
+        raise ConfigError("powder.components", comps, "must be a non-empty list of components")
+    out = []
+    for i, c in enumerate(comps):
+        where = f"powder.components[{i}]"
+        _check_keys(Component, c, where)
+        mat = c["material"]
+        if mat not in materials:
+            raise ConfigError(f"{where}.material", mat, f"must name a material of [materials]: {', '.join(sorted(materials))}")
+        frac = _number(f"{where}.fraction", c.get("fraction", 1.0))
+        if not 0 < frac <= 1:
+            raise ConfigError(f"{where}.fraction", frac, "must be in (0, 1]")
+        psd = _size_distribution(f"{where}.size_distribution", c["size_distribution"])
+        out.append(Component(material=mat, size_distribution=psd, fraction=frac, name=str(c.get("name", "") or mat)))
+    total = sum(c.fraction for c in out)
+    if abs(total - 1.0) > 1e-6:
+        raise ConfigError("powder.components.fraction", [c.fraction for c in out], f"must sum to 1 (they sum to {total:.6g})")
+    return Powder(components=tuple(out), fraction_basis=basis)
+
+
+def _finite_or_auto(path, value):
+    if value == "auto":
+        return value
+    return _positive(path, value)
+
+
+def scene_from_dict(data: dict) -> Scene:
+    """Build and validate a :class:`Scene` from plain data (as read from TOML)."""
+    data = copy.deepcopy(data)
+    _check_keys(Scene, data, "")
+    name = data["name"]
+    if not isinstance(name, str) or not name:
+        raise ConfigError("name", name, "must be a non-empty string")
+    seed = _number("seed", data.get("seed", 1), integer=True)
+    if seed < 0:
+        raise ConfigError("seed", seed, "must be >= 0")
+    gravity = _positive("gravity", data.get("gravity", 9.81))
+
+    mats = data["materials"]
+    if not isinstance(mats, dict) or not mats:
+        raise ConfigError("materials", mats, "must be a table with at least one material")
+    materials = {k: _material(k, v if isinstance(v, dict) else {"base": v}) for k, v in mats.items()}
+
+    powder = _powder(data["powder"], materials)
+
+    b = data["box"]
+    _check_keys(Box, b, "box")
+    box = Box(
+        kind=_choice("box.kind", b["kind"], ("periodic", "walled")),
+        length_x=_positive("box.length_x", b["length_x"]),
+        length_y=_positive("box.length_y", b["length_y"]),
+        height=_positive("box.height", b["height"]),
+        wall_material=b.get("wall_material", "") or powder.components[0].material,
+    )
+    if box.wall_material not in materials:
+        raise ConfigError("box.wall_material", box.wall_material, f"must name a material of [materials]: {', '.join(sorted(materials))}")
+
+    from .psd import diameter_bounds  # local: psd imports this module's dataclasses
+
+    d_max = max(diameter_bounds(c.size_distribution)[1] for c in powder.components)
+    d_min = min(diameter_bounds(c.size_distribution)[0] for c in powder.components)
+    for axis in ("length_x", "length_y"):
+        length = getattr(box, axis)
+        if box.kind == "periodic" and length < 2 * d_max:
+            raise ConfigError(f"box.{axis}", length, f"must be >= 2 x the largest diameter ({2 * d_max:.4g} m) in a periodic box")
+        if box.kind == "walled" and length <= d_max:
+            raise ConfigError(f"box.{axis}", length, f"must be > the largest diameter ({d_max:.4g} m)")
+
+    ins = data["insertion"]
+    _check_keys(Insertion, ins, "insertion")
+    z_bottom = _number("insertion.z_bottom", ins["z_bottom"])
+    z_top = _number("insertion.z_top", ins["z_top"])
+    if z_bottom < 0:
+        raise ConfigError("insertion.z_bottom", z_bottom, "must be >= 0 (the floor is z = 0)")
+    if z_top - z_bottom < d_max:
+        raise ConfigError("insertion.z_top", z_top, f"must be at least one largest diameter ({d_max:.4g} m) above z_bottom ({z_bottom})")
+    if z_top > box.height:
+        raise ConfigError("insertion.z_top", z_top, f"must be <= box.height ({box.height})")
+    target_kind = _choice("insertion.target_kind", ins["target_kind"], ("particles", "solid_volume", "bed_height"))
+    target_value = _positive("insertion.target_value", ins["target_value"], integer=target_kind == "particles")
+    if target_kind == "bed_height" and target_value >= z_bottom:
+        raise ConfigError("insertion.target_value", target_value, f"a bed_height target must lie below insertion.z_bottom ({z_bottom})")
+    phi_assumed = _number("insertion.assumed_packing_fraction", ins.get("assumed_packing_fraction", 0.58))
+    if not 0 < phi_assumed < 0.75:
+        raise ConfigError("insertion.assumed_packing_fraction", phi_assumed, "must be in (0, 0.75)")
+    insertion = Insertion(
+        z_bottom=z_bottom, z_top=z_top,
+        group_size=_positive("insertion.group_size", ins["group_size"], integer=True),
+        target_kind=target_kind, target_value=target_value,
+        interval=_finite_or_auto("insertion.interval", ins.get("interval", "auto")),
+        follow_surface=bool(_choice("insertion.follow_surface", ins.get("follow_surface", False), (True, False))),
+        surface_gap=_number("insertion.surface_gap", ins.get("surface_gap", 0.0)),
+        velocity=_number("insertion.velocity", ins.get("velocity", 0.0)),
+        assumed_packing_fraction=phi_assumed,
+        max_attempts=_positive("insertion.max_attempts", ins.get("max_attempts", 200), integer=True),
+    )
+    if insertion.surface_gap < 0:
+        raise ConfigError("insertion.surface_gap", insertion.surface_gap, "must be >= 0")
+    if insertion.velocity > 0:
+        raise ConfigError("insertion.velocity", insertion.velocity, "must be <= 0 (downwards, m/s) or 0")
+
+    c = data.get("contact", {})
+    _check_keys(Contact, c, "contact")
+    contact = Contact(
+        law=_choice("contact.law", c.get("law", "hertz_mindlin"), ("hertz_mindlin", "viscoelastic")),
+        contact_time=_number("contact.contact_time", c.get("contact_time", 0.0)),
+        reference_speed=_number("contact.reference_speed", c.get("reference_speed", 0.0)),
+    )
+    if contact.contact_time < 0:
+        raise ConfigError("contact.contact_time", contact.contact_time, "must be >= 0 (0 = automatic)")
+    if contact.reference_speed < 0:
+        raise ConfigError("contact.reference_speed", contact.reference_speed, "must be >= 0 (0 = automatic)")
+
+    t = data.get("time_step", {})
+    _check_keys(TimeStep, t, "time_step")
+    default_rule = "contact_time" if contact.law == "viscoelastic" else "rayleigh"
+    rule = _choice("time_step.rule", t.get("rule", default_rule), ("rayleigh", "contact_time", "fixed"))
+    default_fraction = 0.02 if rule == "contact_time" else 0.1
+    time_step = TimeStep(rule=rule, fraction=_positive("time_step.fraction", t.get("fraction", default_fraction)),
+                         value=_number("time_step.value", t.get("value", 0.0)))
+    if rule == "fixed" and time_step.value <= 0:
+        raise ConfigError("time_step.value", time_step.value, "must be > 0 with rule = 'fixed'")
+    if rule == "contact_time" and contact.law != "viscoelastic":
+        raise ConfigError("time_step.rule", rule, "'contact_time' applies to contact.law = 'viscoelastic' only")
+    if time_step.fraction > 1:
+        raise ConfigError("time_step.fraction", time_step.fraction, "must be in (0, 1]")
+
+    s = data.get("stopping", {})
+    _check_keys(Stopping, s, "stopping")
+    stopping = Stopping(
+        ke_threshold=_positive("stopping.ke_threshold", s.get("ke_threshold", 1e-4)),
+        max_time=_positive("stopping.max_time", s.get("max_time", 1.0)),
+        check_interval=_positive("stopping.check_interval", s.get("check_interval", 1e-3)),
+    )
+    k = data.get("checks", {})
+    _check_keys(Checks, k, "checks")
+    checks = Checks(
+        max_overlap_fraction=_positive("checks.max_overlap_fraction", k.get("max_overlap_fraction", 0.05)),
+        track_energy=bool(_choice("checks.track_energy", k.get("track_energy", False), (True, False))),
+        threads=_positive("checks.threads", k.get("threads", 1), integer=True),
+    )
+    if checks.max_overlap_fraction >= 1:
+        raise ConfigError("checks.max_overlap_fraction", checks.max_overlap_fraction, "must be in (0, 1)")
+    return Scene(name=name, seed=seed, gravity=gravity, materials=materials, powder=powder, box=box,
+                 insertion=insertion, contact=contact, time_step=time_step, stopping=stopping, checks=checks)
+
+
+def scene_to_dict(scene: Scene) -> dict:
+    """Plain data of a scene, the form written to TOML and JSON."""
+    def plain(obj):
+        if dataclasses.is_dataclass(obj):
+            return {f.name: plain(getattr(obj, f.name)) for f in fields(obj)}
+        if isinstance(obj, (list, tuple)):
+            return [plain(x) for x in obj]
+        if isinstance(obj, dict):
+            return {k: plain(v) for k, v in obj.items()}
+        return obj
+
+    d = plain(scene)
+    for m in d["materials"].values():
+        m.pop("name")
+    return d
+
+
+def load_scene(path) -> Scene:
+    """Read and validate a scene TOML file."""
+    with open(path, "rb") as fh:
+        try:
+            data = tomllib.load(fh)
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError("<file>", str(path), f"is not valid TOML: {exc}") from None
+    return scene_from_dict(data)
+
+
+def loads_scene(text: str) -> Scene:
+    return scene_from_dict(tomllib.loads(text))
+
+
+# --------------------------------------------------------------------------- TOML writing
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + "}"
+    raise TypeError(f"cannot write {v!r} to TOML")
+
+
+def _toml_key(k: str) -> str:
+    return k if k.replace("_", "").replace("-", "").isalnum() else json.dumps(k)
+
+
+def dumps_scene(scene: Scene) -> str:
+    """TOML text of a scene (every field explicit)."""
+    d = scene_to_dict(scene)
+    lines = []
+    for key in ("name", "seed", "gravity"):
+        lines.append(f"{key} = {_toml_value(d[key])}")
+    for mname, m in d["materials"].items():
+        lines.append(f"\n[materials.{_toml_key(mname)}]")
+        lines += [f"{k} = {_toml_value(v)}" for k, v in m.items()]
+    lines.append("\n[powder]")
+    lines.append(f"fraction_basis = {_toml_value(d['powder']['fraction_basis'])}")
+    for comp in d["powder"]["components"]:
+        lines.append("\n[[powder.components]]")
+        lines += [f"{k} = {_toml_value(v)}" for k, v in comp.items()]
+    for section in ("box", "insertion", "contact", "time_step", "stopping", "checks"):
+        lines.append(f"\n[{section}]")
+        lines += [f"{k} = {_toml_value(v)}" for k, v in d[section].items()]
+    return "\n".join(lines) + "\n"
+
+
+def save_scene(scene: Scene, path):
+    atomic_write(path, dumps_scene(scene))

@@ -1,0 +1,214 @@
+"""The YADE side of a scene: materials, contact laws, box, engines, time step; bed read-out.
+
+Importing this module imports YADE (from Debian's Python it adds YADE's path itself; under
+``yade -x`` it uses the running YADE).  ``OMP_NUM_THREADS`` is set to the scene's thread
+count before the import when nothing set it.
+
+Contact laws (see ``yadelib.contact`` for the formulas):
+  * ``hertz_mindlin``: ``FrictMat`` + ``Ip2_FrictMat_FrictMat_MindlinPhys(betan, betas,
+    frictAngle)`` + ``Law2_ScGeom_MindlinPhys_Mindlin``, the seed's eq. 3.2-3.3 with Tsuji
+    damping; beta from the exact dimensionless impact (``contact.tsuji_damping_ratio``).
+  * ``viscoelastic``: ``ViscElMat`` + ``Ip2_ViscElMat_ViscElMat_ViscElPhys(tc, en, et,
+    frictAngle)`` + ``Law2_ScGeom_ViscElPhys_Basic``; en corrected for the clipped force
+    (``contact.viscoelastic_input_restitution``).
+Pair values come from ``contact.pair_restitution`` / ``pair_friction`` through MatchMakers.
+``NewtonIntegrator(damping=0)``: YADE's default numerical damping (0.2) is not physics.
+
+The floor (and the side walls of a walled box) are thin fixed ``Box`` bodies; in a periodic
+cell the floor spans three periods in x and y (``allowBiggerThanPeriod``).  Boxes get a
+mass of 1 kg so that the viscoelastic law's reduced mass against them is the sphere's mass.
+"""
+from __future__ import annotations
+
+import math
+import os
+import sys
+
+from . import contact
+from .bed import FLOOR, X_HIGH, X_LOW, Y_HIGH, Y_LOW, Bed, bed_from_scene_box
+
+YADE_PY = "/usr/lib/x86_64-linux-gnu/yade-double/py"
+
+
+def import_yade(threads: int = 1):
+    """Import YADE (once) and return the ``yade`` module."""
+    if "yade" not in sys.modules:
+        os.environ.setdefault("OMP_NUM_THREADS", str(threads))
+        if YADE_PY not in sys.path:
+            sys.path.insert(0, YADE_PY)
+    import yade  # noqa: F401
+
+    return yade
+
+
+yade = import_yade()
+from yade import utils  # noqa: E402
+from yade.wrapper import (  # noqa: E402
+    Bo1_Box_Aabb, Bo1_Sphere_Aabb, ForceResetter, FrictMat, Ig2_Box_Sphere_ScGeom, Ig2_Sphere_Sphere_ScGeom,
+    InsertionSortCollider, InteractionLoop, Ip2_FrictMat_FrictMat_MindlinPhys, Ip2_ViscElMat_ViscElMat_ViscElPhys,
+    Law2_ScGeom_MindlinPhys_Mindlin, Law2_ScGeom_ViscElPhys_Basic, MatchMaker, NewtonIntegrator, Omega, ViscElMat,
+)
+
+O = Omega()
+WALL_MASS = 1.0  # kg, see module docstring
+
+
+class YadeScene:
+    """A scene built into YADE's ``O``: material ids, wall bodies, time step.
+
+    ``wall_ids`` maps a YADE body id to the bed's wall code (``bed.FLOOR``, ...)."""
+
+    def __init__(self, scene):
+        self.scene = scene
+        self.material_ids = {}
+        self.wall_ids = {}
+        self.sphere_ids = []
+        self.dt = contact.scene_time_step(scene)
+        self._build()
+
+    # ------------------------------------------------------------------ construction
+    def _build(self):
+        scene = self.scene
+        O.reset()
+        box = scene.box
+        O.periodic = box.kind == "periodic"
+        if O.periodic:
+            O.cell.setBox(box.length_x, box.length_y, box.height)
+        law = scene.contact.law
+        tc = contact.viscoelastic_contact_time(scene) if law == "viscoelastic" else None
+        for name in scene.material_names:
+            m = scene.materials[name]
+            friction_angle = math.atan(m.friction)
+            if law == "hertz_mindlin":
+                mat = FrictMat(young=m.youngs_modulus, poisson=m.poisson_ratio, density=m.density,
+                               frictionAngle=friction_angle, label=name)
+            else:
+                e_in = contact.viscoelastic_input_restitution(m.restitution)
+                mat = ViscElMat(tc=tc, en=e_in, et=e_in, density=m.density, frictionAngle=friction_angle,
+                                poisson=m.poisson_ratio, young=m.youngs_modulus, label=name)
+            self.material_ids[name] = O.materials.append(mat)
+        self._add_walls()
+        self._engines(tc)
+        O.dt = self.dt
+        O.trackEnergy = scene.checks.track_energy
+
+    def pair_table(self, value):
+        """MatchMaker matches ((id_i, id_j, value(mat_i, mat_j)), ...) over all material pairs."""
+        names = self.scene.material_names
+        out = []
+        for a, na in enumerate(names):
+            for nb in names[a:]:
+                ma, mb = self.scene.materials[na], self.scene.materials[nb]
+                out.append((self.material_ids[na], self.material_ids[nb], value(ma, mb)))
+        return out
+
+    def _engines(self, tc):
+        scene = self.scene
+        if scene.contact.law == "hertz_mindlin":
+            beta = self.pair_table(lambda a, b: contact.tsuji_damping_ratio(contact.pair_restitution(a, b)))
+            ip2 = Ip2_FrictMat_FrictMat_MindlinPhys(
+                betan=MatchMaker(matches=beta), betas=MatchMaker(matches=beta),
+                frictAngle=MatchMaker(matches=self.pair_table(lambda a, b: math.atan(contact.pair_friction(a, b)))))
+            law2 = Law2_ScGeom_MindlinPhys_Mindlin()
+        else:
+            e_in = self.pair_table(lambda a, b: contact.viscoelastic_input_restitution(contact.pair_restitution(a, b)))
+            ip2 = Ip2_ViscElMat_ViscElMat_ViscElPhys(
+                tc=MatchMaker(matches=self.pair_table(lambda a, b: tc)), en=MatchMaker(matches=e_in),
+                et=MatchMaker(matches=e_in),
+                frictAngle=MatchMaker(matches=self.pair_table(lambda a, b: math.atan(contact.pair_friction(a, b)))))
+            law2 = Law2_ScGeom_ViscElPhys_Basic()
+        r_min = min(contact._extreme_particles(scene), key=lambda t: t[2])[2]
+        O.engines = [
+            ForceResetter(),
+            InsertionSortCollider([Bo1_Sphere_Aabb(), Bo1_Box_Aabb()], verletDist=0.2 * r_min,
+                                  allowBiggerThanPeriod=True, label="collider"),
+            InteractionLoop([Ig2_Sphere_Sphere_ScGeom(), Ig2_Box_Sphere_ScGeom()], [ip2], [law2], label="loop"),
+            NewtonIntegrator(damping=0.0, gravity=(0, 0, -scene.gravity), label="newton"),
+        ]
+
+    def _add_walls(self):
+        box = self.scene.box
+        Lx, Ly, H = box.length_x, box.length_y, box.height
+        from .psd import diameter_bounds
+
+        t = max(diameter_bounds(c.size_distribution)[1] for c in self.scene.powder.components)
+        mat = self.material_ids[box.wall_material]
+        if box.kind == "periodic":
+            walls = {FLOOR: ((Lx / 2, Ly / 2, -t / 2), (1.5 * Lx, 1.5 * Ly, t / 2))}
+        else:
+            walls = {
+                FLOOR: ((Lx / 2, Ly / 2, -t / 2), (Lx / 2 + t, Ly / 2 + t, t / 2)),
+                X_LOW: ((-t / 2, Ly / 2, H / 2), (t / 2, Ly / 2 + t, H / 2 + t)),
+                X_HIGH: ((Lx + t / 2, Ly / 2, H / 2), (t / 2, Ly / 2 + t, H / 2 + t)),
+                Y_LOW: ((Lx / 2, -t / 2, H / 2), (Lx / 2 + t, t / 2, H / 2 + t)),
+                Y_HIGH: ((Lx / 2, Ly + t / 2, H / 2), (Lx / 2 + t, t / 2, H / 2 + t)),
+            }
+        for code, (center, extents) in walls.items():
+            body = utils.box(center=center, extents=extents, fixed=True, material=mat, wire=True)
+            body.state.mass = WALL_MASS
+            self.wall_ids[O.bodies.append(body)] = code
+
+    # ------------------------------------------------------------------ particles
+    def add_spheres(self, positions, radii, material_names, velocity=0.0):
+        """Add spheres (positions [m], radii [m], material name each); returns their body ids."""
+        bodies = []
+        for p, r, mname in zip(positions, radii, material_names):
+            b = utils.sphere(tuple(float(x) for x in p), float(r), material=self.material_ids[mname])
+            b.state.vel = (0.0, 0.0, float(velocity))
+            bodies.append(b)
+        ids = list(O.bodies.append(bodies))
+        self.sphere_ids.extend(ids)
+        return ids
+
+    # ------------------------------------------------------------------ read-out
+    def to_bed(self, status="unknown", provenance=None, history=None, particle_ids=None, layers=None) -> Bed:
+        """The spheres now in YADE as a :class:`Bed` (positions wrapped into the cell), with the
+        contact list (pair indices, overlaps, normal forces)."""
+        import numpy as np
+
+        ids = [i for i in self.sphere_ids if O.bodies[i] is not None]
+        index = {bid: k for k, bid in enumerate(ids)}
+        names = self.scene.material_names
+        mat_index = {self.material_ids[n]: k for k, n in enumerate(names)}
+        pos = np.array([tuple(O.cell.wrap(O.bodies[i].state.pos)) if O.periodic else tuple(O.bodies[i].state.pos)
+                        for i in ids]).reshape(-1, 3)
+        radii = np.array([O.bodies[i].shape.radius for i in ids])
+        vel = np.array([tuple(O.bodies[i].state.vel) for i in ids]).reshape(-1, 3)
+        angvel = np.array([tuple(O.bodies[i].state.angVel) for i in ids]).reshape(-1, 3)
+        mats = np.array([mat_index[O.bodies[i].material.id] for i in ids], int)
+        pairs, overlaps, forces = [], [], []
+        for I in O.interactions:
+            if not I.isReal:
+                continue
+            a, b = I.id1, I.id2
+            if a in self.wall_ids:
+                a, b = b, a
+            if a not in index:
+                continue
+            j = self.wall_ids.get(b, index.get(b))
+            if j is None:
+                continue
+            pairs.append((index[a], j))
+            overlaps.append(I.geom.penetrationDepth)
+            forces.append(I.phys.normalForce.norm())
+        bed = bed_from_scene_box(
+            self.scene, pos, radii, material_ids=mats, velocities=vel, angular_velocities=angvel,
+            particle_ids=np.asarray(particle_ids if particle_ids is not None else ids),
+            layers=layers,
+            contact_pairs=np.array(pairs, int).reshape(-1, 2), contact_overlaps=np.array(overlaps),
+            contact_normal_forces=np.array(forces), status=status, engine="yade",
+            provenance=provenance or {}, history=history or {},
+        )
+        return bed
+
+
+def kinetic_energy() -> float:
+    """Translational + rotational kinetic energy [J] of all bodies (walls are fixed)."""
+    return float(utils.kineticEnergy())
+
+
+def yade_version() -> str:
+    try:
+        return str(yade.config.version)
+    except AttributeError:
+        return "unknown"

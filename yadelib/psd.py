@@ -1,0 +1,166 @@
+"""Particle size distributions: number <-> volume basis, moments, seeded sampling.
+
+A distribution (:class:`yadelib.config.SizeDistribution`) is given on a number basis
+(fraction of particles) or a volume basis (fraction of solid volume).  Volume and number
+fractions of a size class are related by w_i = f_i d_i^3 / sum_j f_j d_j^3 (exact for a
+discrete table); continuous kinds are handled on a fine diameter grid.
+
+Sampling is by number (particles are what is inserted) and seeded by a
+``numpy.random.Generator``.  For a discrete table, ``stratified_diameters`` gives counts per
+class equal to N f_i up to rounding (largest remainder), in random order.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import stats
+
+from .config import Powder, SizeDistribution
+
+_GRID = 4001
+_Z90 = float(stats.norm.ppf(0.9))
+
+
+def diameter_bounds(psd: SizeDistribution) -> tuple:
+    """(d_min, d_max) [m] of the sizes a distribution can give."""
+    if psd.kind == "discrete":
+        return (min(psd.diameters), max(psd.diameters))
+    return (psd.d_min, psd.d_max)
+
+
+def number_to_volume(diameters, number_fractions) -> np.ndarray:
+    """Volume fractions w_i = f_i d_i^3 / sum f_j d_j^3 of number fractions f_i."""
+    d = np.asarray(diameters, float)
+    w = np.asarray(number_fractions, float) * d ** 3
+    return w / w.sum()
+
+
+def volume_to_number(diameters, volume_fractions) -> np.ndarray:
+    """Number fractions f_i = (w_i / d_i^3) / sum_j (w_j / d_j^3) of volume fractions w_i."""
+    d = np.asarray(diameters, float)
+    f = np.asarray(volume_fractions, float) / d ** 3
+    return f / f.sum()
+
+
+def _continuous_pdf(psd: SizeDistribution, d: np.ndarray) -> np.ndarray:
+    """Un-normalised density on the distribution's own basis, on grid d."""
+    if psd.kind == "normal":
+        if psd.std == 0:
+            raise ValueError("a normal distribution with std = 0 has no density; use kind = 'discrete'")
+        return np.exp(-0.5 * ((d - psd.mean) / psd.std) ** 2)
+    if psd.kind == "lognormal":
+        # mean and std of the diameter itself -> parameters of ln d
+        s2 = math.log(1.0 + (psd.std / psd.mean) ** 2)
+        mu = math.log(psd.mean) - 0.5 * s2
+        return np.exp(-0.5 * (np.log(d) - mu) ** 2 / s2) / d
+    if psd.kind == "d10_d50_d90":
+        # piecewise log-normal: ln d = ln D50 + s z with s below/above D50 from D10/D90
+        lo = (math.log(psd.d50) - math.log(psd.d10)) / _Z90
+        hi = (math.log(psd.d90) - math.log(psd.d50)) / _Z90
+        x = np.log(d) - math.log(psd.d50)
+        s = np.where(x < 0, lo, hi)
+        # density of d when z ~ N(0, 1) and ln d = ln D50 + s z: phi(z) / (s d)
+        return np.exp(-0.5 * (x / s) ** 2) / (s * d)
+    raise ValueError(f"not a continuous kind: {psd.kind}")
+
+
+def number_density_grid(psd: SizeDistribution):
+    """(d, cdf) on a fine grid: the number-basis cumulative distribution of a continuous PSD."""
+    d = np.linspace(psd.d_min, psd.d_max, _GRID)
+    p = _continuous_pdf(psd, d)
+    if psd.basis == "volume":
+        p = p / d ** 3
+    cdf = np.concatenate([[0.0], np.cumsum(0.5 * (p[1:] + p[:-1]) * np.diff(d))])
+    return d, cdf / cdf[-1]
+
+
+def number_fractions(psd: SizeDistribution):
+    """(diameters, number fractions) of a discrete table; (grid, weights) of a continuous one."""
+    if psd.kind == "discrete":
+        d = np.asarray(psd.diameters, float)
+        f = np.asarray(psd.fractions, float)
+        return d, (f if psd.basis == "number" else volume_to_number(d, f))
+    d, cdf = number_density_grid(psd)
+    w = np.diff(cdf)
+    mid = 0.5 * (d[1:] + d[:-1])
+    return mid, w / w.sum()
+
+
+def moment(psd: SizeDistribution, k: int) -> float:
+    """Number-basis moment E[d^k] [m^k]."""
+    d, f = number_fractions(psd)
+    return float(np.sum(f * d ** k))
+
+
+def mean_particle_volume(psd: SizeDistribution) -> float:
+    """Mean volume per particle, pi/6 E[d^3] [m^3]."""
+    return math.pi / 6.0 * moment(psd, 3)
+
+
+def sample_diameters(psd: SizeDistribution, n: int, rng: np.random.Generator) -> np.ndarray:
+    """n diameters [m] drawn at random (number basis)."""
+    if psd.kind == "discrete":
+        d, f = number_fractions(psd)
+        return rng.choice(d, size=n, p=f)
+    d, cdf = number_density_grid(psd)
+    return np.interp(rng.random(n), cdf, d)
+
+
+def largest_remainder(total: int, fractions) -> np.ndarray:
+    """Integer counts summing to ``total`` that differ from total*fractions by < 1 each."""
+    raw = total * np.asarray(fractions, float)
+    counts = np.floor(raw).astype(int)
+    short = total - counts.sum()
+    order = np.argsort(-(raw - counts), kind="stable")
+    counts[order[:short]] += 1
+    return counts
+
+
+def stratified_diameters(psd: SizeDistribution, n: int, rng: np.random.Generator) -> np.ndarray:
+    """n diameters in random order; for a discrete table the count of each class equals
+    n f_i up to rounding; for a continuous PSD, stratified inverse-CDF sampling."""
+    if psd.kind == "discrete":
+        d, f = number_fractions(psd)
+        out = np.repeat(d, largest_remainder(n, f))
+    else:
+        grid, cdf = number_density_grid(psd)
+        u = (np.arange(n) + rng.random(n)) / n
+        out = np.interp(u, cdf, grid)
+    rng.shuffle(out)
+    return out
+
+
+def component_number_fractions(powder: Powder) -> np.ndarray:
+    """Number fraction of each component of a mixture (fractions given by number or volume)."""
+    f = np.array([c.fraction for c in powder.components], float)
+    if powder.fraction_basis == "volume":
+        v = np.array([mean_particle_volume(c.size_distribution) for c in powder.components])
+        f = f / v
+    return f / f.sum()
+
+
+def mixture_mean_particle_volume(powder: Powder) -> float:
+    f = component_number_fractions(powder)
+    return float(sum(fi * mean_particle_volume(c.size_distribution) for fi, c in zip(f, powder.components)))
+
+
+def mixture_mean_diameter(powder: Powder) -> float:
+    """Number-mean diameter of the mixture [m]."""
+    f = component_number_fractions(powder)
+    return float(sum(fi * moment(c.size_distribution, 1) for fi, c in zip(f, powder.components)))
+
+
+def powder_particles(powder: Powder, n: int, rng: np.random.Generator):
+    """(diameters [m], component index) of n particles of a mixture, in random order.
+    Counts per component and per discrete size class follow the fractions up to rounding."""
+    counts = largest_remainder(n, component_number_fractions(powder))
+    ds, comp = [], []
+    for k, (c, nk) in enumerate(zip(powder.components, counts)):
+        ds.append(stratified_diameters(c.size_distribution, int(nk), rng))
+        comp.append(np.full(int(nk), k))
+    d = np.concatenate(ds)
+    k = np.concatenate(comp)
+    order = rng.permutation(n)
+    return d[order], k[order]
+
