@@ -99,6 +99,12 @@ def test_bad_value_is_refused_naming_the_field(reference_scene, path, value, nam
     assert message.split(": ", 1)[1].strip()  # and says what is allowed
 
 
+def test_viscoelastic_law_refuses_a_restitution_it_cannot_reach(reference_scene):
+    with pytest.raises(ConfigError, match=r"materials\.PA12_soft\.restitution.*viscoelastic"):
+        reference_scene.with_overrides({"contact.law": "viscoelastic", "time_step.rule": "contact_time",
+                                        "time_step.fraction": 0.02, "materials.PA12_soft.restitution": 0.1})
+
+
 def test_unknown_key_is_refused():
     data = reference_data()
     data["box"]["lenght_x"] = 1e-3

@@ -533,6 +533,15 @@ def scene_from_dict(data: dict) -> Scene:
     if contact.reference_speed < 0:
         raise ConfigError("contact.reference_speed", contact.reference_speed, "must be >= 0 (0 = automatic)")
 
+    if contact.law == "viscoelastic":
+        from .contact import VISCOELASTIC_MIN_RESTITUTION
+
+        for mname, mat in materials.items():
+            if mat.restitution < VISCOELASTIC_MIN_RESTITUTION:
+                raise ConfigError(f"materials.{mname}.restitution", mat.restitution,
+                                  f"must be >= {VISCOELASTIC_MIN_RESTITUTION} with contact.law = 'viscoelastic' "
+                                  "(its clipped linear dashpot cannot dissipate more); use 'hertz_mindlin'")
+
     t = data.get("time_step", {})
     _check_keys(TimeStep, t, "time_step")
     default_rule = "contact_time" if contact.law == "viscoelastic" else "rayleigh"
