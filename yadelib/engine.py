@@ -58,13 +58,34 @@ class YadeScene:
 
     ``wall_ids`` maps a YADE body id to the bed's wall code (``bed.FLOOR``, ...)."""
 
-    def __init__(self, scene):
+    def __init__(self, scene, build=True):
         self.scene = scene
         self.material_ids = {}
         self.wall_ids = {}
         self.sphere_ids = []
+        self.particle_ids = {}  # YADE body id -> persistent particle id
+        self.layers = {}  # YADE body id -> layer number
         self.dt = contact.scene_time_step(scene)
-        self._build()
+        if build:
+            self._build()
+
+    def state(self) -> dict:
+        """What is needed, beside ``O.save``, to attach to a saved simulation again."""
+        return {"material_ids": self.material_ids, "wall_ids": {str(k): v for k, v in self.wall_ids.items()},
+                "sphere_ids": self.sphere_ids, "particle_ids": {str(k): v for k, v in self.particle_ids.items()},
+                "layers": {str(k): v for k, v in self.layers.items()}, "dt": self.dt}
+
+    @classmethod
+    def attach(cls, scene, state: dict) -> "YadeScene":
+        """A handle on a simulation restored with ``O.load`` (see ``state``)."""
+        ys = cls(scene, build=False)
+        ys.material_ids = dict(state["material_ids"])
+        ys.wall_ids = {int(k): v for k, v in state["wall_ids"].items()}
+        ys.sphere_ids = list(state["sphere_ids"])
+        ys.particle_ids = {int(k): v for k, v in state["particle_ids"].items()}
+        ys.layers = {int(k): v for k, v in state["layers"].items()}
+        ys.dt = state["dt"]
+        return ys
 
     # ------------------------------------------------------------------ construction
     def _build(self):
@@ -149,8 +170,9 @@ class YadeScene:
             self.wall_ids[O.bodies.append(body)] = code
 
     # ------------------------------------------------------------------ particles
-    def add_spheres(self, positions, radii, material_names, velocity=0.0):
-        """Add spheres (positions [m], radii [m], material name each); returns their body ids."""
+    def add_spheres(self, positions, radii, material_names, velocity=0.0, particle_ids=None, layer=0):
+        """Add spheres (positions [m], radii [m], material name each, vertical velocity [m/s]);
+        returns their body ids.  ``particle_ids`` are the persistent ids (default: body ids)."""
         bodies = []
         for p, r, mname in zip(positions, radii, material_names):
             b = utils.sphere(tuple(float(x) for x in p), float(r), material=self.material_ids[mname])
@@ -158,10 +180,34 @@ class YadeScene:
             bodies.append(b)
         ids = list(O.bodies.append(bodies))
         self.sphere_ids.extend(ids)
+        for k, bid in enumerate(ids):
+            self.particle_ids[bid] = int(particle_ids[k]) if particle_ids is not None else bid
+            self.layers[bid] = int(layer)
         return ids
 
+    def remove_spheres(self, body_ids):
+        """Erase spheres (e.g. those a levelling removed) from the simulation."""
+        gone = set(int(b) for b in body_ids)
+        for bid in gone:
+            O.bodies.erase(bid)
+            self.particle_ids.pop(bid, None)
+            self.layers.pop(bid, None)
+        self.sphere_ids = [b for b in self.sphere_ids if b not in gone]
+
+    def sphere_arrays(self):
+        """(positions (N,3) unwrapped, velocities (N,3), angular velocities (N,3), radii (N,), masses (N,))."""
+        import numpy as np
+
+        bodies = [O.bodies[i] for i in self.sphere_ids]
+        pos = np.array([tuple(b.state.pos) for b in bodies]).reshape(-1, 3)
+        vel = np.array([tuple(b.state.vel) for b in bodies]).reshape(-1, 3)
+        angvel = np.array([tuple(b.state.angVel) for b in bodies]).reshape(-1, 3)
+        radii = np.array([b.shape.radius for b in bodies])
+        mass = np.array([b.state.mass for b in bodies])
+        return pos, vel, angvel, radii, mass
+
     # ------------------------------------------------------------------ read-out
-    def to_bed(self, status="unknown", provenance=None, history=None, particle_ids=None, layers=None) -> Bed:
+    def to_bed(self, status="unknown", provenance=None, history=None) -> Bed:
         """The spheres now in YADE as a :class:`Bed` (positions wrapped into the cell), with the
         contact list (pair indices, overlaps, normal forces)."""
         import numpy as np
@@ -193,8 +239,8 @@ class YadeScene:
             forces.append(I.phys.normalForce.norm())
         bed = bed_from_scene_box(
             self.scene, pos, radii, material_ids=mats, velocities=vel, angular_velocities=angvel,
-            particle_ids=np.asarray(particle_ids if particle_ids is not None else ids),
-            layers=layers,
+            particle_ids=np.array([self.particle_ids.get(i, i) for i in ids], int),
+            layers=np.array([self.layers.get(i, 0) for i in ids], int),
             contact_pairs=np.array(pairs, int).reshape(-1, 2), contact_overlaps=np.array(overlaps),
             contact_normal_forces=np.array(forces), status=status, engine="yade",
             provenance=provenance or {}, history=history or {},

@@ -1,0 +1,55 @@
+"""Deposit a powder bed from a scene file and write the bed, its summary and first pictures.
+
+Usage (Debian's python, or yade):
+    /usr/bin/python3 experiments/deposit.py --scene experiments/scenes/reference.toml --out results/reference
+    yade -n -x experiments/deposit.py --scene ... --out ...
+Under yade-batch the parameters come from the batch table (see experiments/batch.py).
+Writes OUT/bed.npz, OUT/bed.json (summary), OUT/summary.json, OUT/side_view.png, OUT/ke_star.png.
+Exit status 0: settled; 3: not settled (data saved); 4: unstable (state saved); 2: bad scene.
+"""
+import argparse
+import os
+import sys
+
+HERE = os.path.dirname(os.path.abspath(sys.argv[0] if sys.argv[0].endswith(".py") else __file__))
+sys.path.insert(0, os.path.dirname(HERE))
+sys.path.insert(0, HERE)
+
+from yadelib.config import ConfigError, load_scene  # noqa: E402
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scene", required=True, help="scene TOML file")
+    ap.add_argument("--out", required=True, help="output folder")
+    ap.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
+                    help="override a scene field, e.g. --set materials.PA12_soft.friction=0.3 (value as TOML)")
+    ap.add_argument("--checkpoint-every", type=float, default=None, help="checkpoint every S seconds of wall time")
+    ap.add_argument("--resume", action="store_true", help="resume from OUT/checkpoint.*")
+    args = ap.parse_args(argv)
+    try:
+        scene = load_scene(args.scene)
+        if args.set:
+            import tomllib
+            scene = scene.with_overrides({k: tomllib.loads(f"v = {v}")["v"] for k, v in (s.split("=", 1) for s in args.set)})
+        from yadelib import deposition
+        deposition.check_scene_runnable(scene)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    from experiments_common import finish_run  # noqa: E402
+    try:
+        if args.resume:
+            run = deposition.Deposition.resume(args.out, checkpoint_every=args.checkpoint_every)
+        else:
+            run = deposition.Deposition(scene, args.out, checkpoint_every=args.checkpoint_every)
+        bed = run.run()
+    except deposition.UnstableRun as exc:
+        print(f"UNSTABLE: {exc}\n(state so far saved in {args.out}/bed.npz)", file=sys.stderr)
+        return 4
+    finish_run(bed, args.out)
+    return 0 if bed.status == deposition.SETTLED else 3
+
+
+if __name__ == "__main__":
+    sys.exit(main())

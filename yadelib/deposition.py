@@ -1,0 +1,450 @@
+"""Dynamic packing in YADE: timed insertion of groups until the bed is static (seed 3.2.1).
+
+``Deposition(scene, out_dir).run()`` builds the scene in YADE, draws every particle of the
+target amount at the start (sizes and components by the scene's PSD, counts per class equal
+to the fractions up to rounding), and then repeats:
+
+* insert the next group at random, without overlap, into the insertion volume with the
+  dropping velocity (Table 3.1: 0) -- at fixed ``insertion.interval`` [s], or (``"auto"``)
+  once every particle of the previous group has fallen below the volume; particles that do
+  not fit are deferred to the next group (``yadelib.insertion``);
+* advance YADE by one check interval (``stopping.check_interval`` of simulated time) and check
+  the invariants: particle count, finite positions and velocities, every particle inside the
+  box, the largest overlap below ``checks.max_overlap_fraction`` of the smaller diameter,
+  and the kinetic energy not above the potential energy released since insertion (plus the
+  energy given at insertion).  A violation stops the run with :class:`UnstableRun`, a message
+  naming the particle, the step and the time step, and the state so far saved with status
+  ``unstable``;
+* record KE* = (translational + rotational KE) / (N m_mean g d_mean).
+
+The run is ``settled`` when all particles are in and KE* < ``stopping.ke_threshold`` at two
+successive checks (one check can catch a lone bouncing particle at its apex); after
+``stopping.max_time`` of simulated time it ends as ``not settled``, its data saved.  Either
+way the bed (``yadelib.bed.Bed``, with provenance and history) is written atomically to
+``out_dir/bed.npz`` (+ ``bed.json``).  With ``checkpoint_every`` [s of wall time] the run saves
+``out_dir/checkpoint.yade.gz`` + ``checkpoint.json``; ``Deposition.resume(out_dir)`` goes on
+from there.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+import time
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from . import contact, psd
+from .config import ConfigError, scene_from_dict
+from .fileio import atomic_write
+from .insertion import check_group_fits, insertion_region, place_group
+
+SETTLED, NOT_SETTLED, UNSTABLE, RUNNING = "settled", "not settled", "unstable", "running"
+SETTLE_CHECKS = 2
+
+
+class UnstableRun(RuntimeError):
+    """The simulation broke an invariant (NaN, particle out of the box, overlap, energy)."""
+
+
+def target_count(scene) -> int:
+    """Number of particles the insertion target asks for."""
+    ins = scene.insertion
+    v_mean = psd.mixture_mean_particle_volume(scene.powder)
+    if ins.target_kind == "particles":
+        return int(ins.target_value)
+    if ins.target_kind == "solid_volume":
+        return max(1, int(round(ins.target_value / v_mean)))
+    area = scene.box.length_x * scene.box.length_y
+    return max(1, int(round(ins.target_value * area * ins.assumed_packing_fraction / v_mean)))
+
+
+def git_commit() -> str:
+    here = os.path.dirname(os.path.abspath(__file__))
+    try:
+        out = subprocess.run(["git", "-C", here, "describe", "--always", "--dirty", "--abbrev=12"],
+                             capture_output=True, text=True, timeout=10)
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def check_scene_runnable(scene):
+    """Checks that need the PSD drawn: a group must be placeable.  Raises ConfigError."""
+    r_max = max(psd.diameter_bounds(c.size_distribution)[1] for c in scene.powder.components) / 2
+    group_volume = scene.insertion.group_size * psd.mixture_mean_particle_volume(scene.powder)
+    check_group_fits(scene, group_volume)
+    ins = scene.insertion
+    if not ins.follow_surface:
+        # the bed must stay below the insertion volume: estimate its height at a loose packing
+        phi = min(ins.assumed_packing_fraction, 0.5)
+        height = target_count(scene) * psd.mixture_mean_particle_volume(scene.powder) / (
+            scene.box.length_x * scene.box.length_y * phi)
+        if height + 2 * r_max > ins.z_bottom:
+            raise ConfigError("insertion.z_bottom", ins.z_bottom,
+                              f"must lie above the bed: {target_count(scene)} particles make a bed about "
+                              f"{height:.3g} m high (at packing fraction {phi}); raise z_bottom above "
+                              f"{height + 2 * r_max:.3g} m or set insertion.follow_surface = true")
+    if scene.box.kind == "walled":
+        for axis in ("length_x", "length_y"):
+            if getattr(scene.box, axis) < 2 * r_max * 1.0001:
+                raise ConfigError(f"box.{axis}", getattr(scene.box, axis), "leaves no room to insert the largest particle")
+
+
+class Deposition:
+    """One deposition run (see the module docstring).
+
+    ``ys``: an existing :class:`yadelib.engine.YadeScene` to deposit onto (layer by layer);
+    ``layer``: layer number given to the new particles; ``first_particle_id``: persistent id
+    of the first new particle; ``z_surface``: bed surface height [m] for
+    ``insertion.follow_surface`` (default: measured)."""
+
+    def __init__(self, scene, out_dir=None, *, ys=None, layer=0, first_particle_id=0, progress=True,
+                 checkpoint_every=None, log=None):
+        from . import engine  # imports YADE
+
+        self.engine = engine
+        self.scene = scene
+        check_scene_runnable(scene)
+        self.out_dir = out_dir
+        self.progress = progress
+        self.log = log or (lambda msg: print(msg, flush=True))
+        self.checkpoint_every = checkpoint_every
+        self.layer = layer
+        self.rng = np.random.default_rng(scene.seed + 7919 * layer)
+        n = target_count(scene)
+        d, comp = psd.powder_particles(scene.powder, n, self.rng)
+        self.radii = d / 2
+        self.material_names = [scene.powder.components[k].material for k in comp]
+        self.first_particle_id = first_particle_id
+        self.queue = list(range(n))
+        self.ys = ys if ys is not None else engine.YadeScene(scene)
+        # particles already in the simulation (a lower layer) and their kinetic energy [J]
+        self.preexisting = len(self.ys.sphere_ids)
+        self.preexisting_energy = 0.0
+        if self.preexisting:
+            _, vel, _, radii, mass = self.ys.sphere_arrays()
+            self.preexisting_energy = 0.5 * float(np.sum(mass * np.sum(vel ** 2, 1)))
+        self.body_of = {}  # particle index -> body id
+        self.z0 = {}  # body id -> z at insertion
+        self.last_group = []
+        self.next_insert_time = engine.O.time
+        self.t0 = engine.O.time
+        self.history = {"time": [], "ke_star": [], "n_inserted": []}
+        self.quiet_checks = 0
+        self.wall_start = time.time()
+        self.wall_before = 0.0
+        self.steps0 = engine.O.iter
+        self.status = RUNNING
+        self.message = ""
+        self.ke_scale = contact.ke_star_scale(scene)
+        self.r_max = float(self.radii.max())
+        self.mass_of = {}
+        self._last_checkpoint = time.time()
+        self.deferred_total = 0
+
+    # ------------------------------------------------------------------ pieces
+    @property
+    def n_total(self):
+        return len(self.radii)
+
+    @property
+    def n_inserted(self):
+        return self.n_total - len(self.queue)
+
+    def surface_height(self) -> float:
+        """Bed surface [m]: the top of the highest resting sphere (speed < 0.05 sqrt(g d))."""
+        if not self.ys.sphere_ids:
+            return 0.0
+        pos, vel, _, radii, _ = self.ys.sphere_arrays()
+        slow = np.linalg.norm(vel, axis=1) < 0.05 * math.sqrt(self.scene.gravity * 2 * radii.mean())
+        if not slow.any():
+            return 0.0
+        return float(np.max(pos[slow, 2] + radii[slow]))
+
+    def insertion_bottom(self) -> float:
+        ins = self.scene.insertion
+        if not ins.follow_surface:
+            return ins.z_bottom
+        zb = max(self.surface_height() + ins.surface_gap, 0.0)
+        if zb + (ins.z_top - ins.z_bottom) > self.scene.box.height:
+            raise UnstableRun(f"the insertion volume following the surface ({zb:.4g} m + thickness) "
+                              f"reaches above box.height = {self.scene.box.height} m")
+        return zb
+
+    def insert_group(self):
+        ins, box = self.scene.insertion, self.scene.box
+        take = self.queue[: ins.group_size]
+        zb = self.insertion_bottom()
+        surface = self.surface_height()
+        if surface > zb:
+            raise UnstableRun(f"the bed surface ({surface:.4g} m) has reached the insertion volume (bottom {zb:.4g} m) "
+                              f"with {len(self.queue)} particles still to insert: raise insertion.z_bottom or "
+                              "set insertion.follow_surface = true")
+        low, high = insertion_region(self.scene, zb, self.r_max)
+        per = (box.length_x, box.length_y) if box.kind == "periodic" else (0.0, 0.0)
+        # particles already in (or near) the insertion volume must not be overlapped
+        existing_pos, existing_r = None, None
+        if self.ys.sphere_ids:
+            pos, _, _, radii, _ = self.ys.sphere_arrays()
+            if box.kind == "periodic":
+                pos[:, :2] = np.mod(pos[:, :2], [box.length_x, box.length_y])
+            near = pos[:, 2] + radii > low[2] - self.r_max
+            existing_pos, existing_r = pos[near], radii[near]
+        positions, placed, deferred = place_group(self.radii[take], low, high, self.rng, per, existing_pos,
+                                                  existing_r, ins.max_attempts)
+        chosen = [take[k] for k in placed]
+        if not chosen:
+            raise UnstableRun(f"no particle of a group of {len(take)} could be placed in the insertion volume "
+                              f"(z {low[2]:.4g}-{high[2]:.4g} m) in {ins.max_attempts} attempts each: it is full")
+        ids = self.ys.add_spheres(positions, self.radii[chosen], [self.material_names[k] for k in chosen],
+                                  velocity=ins.velocity, particle_ids=[self.first_particle_id + k for k in chosen],
+                                  layer=self.layer)
+        for k, bid, p in zip(chosen, ids, positions):
+            self.body_of[k] = bid
+            self.z0[bid] = float(p[2])
+            self.mass_of[bid] = self.engine.O.bodies[bid].state.mass
+        deferred_ids = [take[k] for k in deferred]
+        self.deferred_total += len(deferred_ids)
+        self.queue = deferred_ids + self.queue[ins.group_size:]
+        self.last_group = ids
+        if deferred_ids:
+            self.log(f"insertion: {len(deferred_ids)} of {len(take)} particles found no free place; "
+                     "deferred to the next group")
+        if ins.interval != "auto":
+            self.next_insert_time += ins.interval
+
+    def insertion_due(self) -> bool:
+        if not self.queue:
+            return False
+        ins = self.scene.insertion
+        O = self.engine.O
+        if ins.interval != "auto":
+            return O.time >= self.next_insert_time - 0.5 * O.dt
+        if not self.last_group:
+            return True
+        zb = self.insertion_bottom() if ins.follow_surface else ins.z_bottom
+        if all(O.bodies[b].state.pos[2] + O.bodies[b].shape.radius < zb for b in self.last_group):
+            return True
+        # a group at rest inside the volume means the bed has grown into it: insert_group says so
+        return all(O.bodies[b].state.vel.norm() < 1e-3 * math.sqrt(self.scene.gravity * self.r_max) for b in self.last_group)
+
+    # ------------------------------------------------------------------ invariants
+    def check_invariants(self):
+        """Raise UnstableRun naming particle, step and time step when an invariant fails."""
+        O, scene = self.engine.O, self.scene
+        ids = self.ys.sphere_ids
+        where = f"at step {O.iter} (t = {O.time:.6g} s, time step {O.dt:.4g} s = {O.dt / contact.scene_rayleigh_time(scene):.3g} T_R)"
+        if len(ids) != self.n_inserted + self.preexisting:
+            raise UnstableRun(f"particle count {len(ids)} differs from the {self.n_inserted + self.preexisting} inserted {where}")
+        if not ids:
+            return 0.0
+        pos, vel, angvel, radii, mass = self.ys.sphere_arrays()
+        pid = lambda k: self.ys.particle_ids.get(ids[k], ids[k])  # noqa: E731
+        bad = np.flatnonzero(~np.isfinite(pos).all(1) | ~np.isfinite(vel).all(1) | ~np.isfinite(angvel).all(1))
+        if len(bad):
+            raise UnstableRun(f"particle {pid(bad[0])} has a non-finite position or velocity {where}: "
+                              "the time step is too large or the contact law unstable")
+        box = scene.box
+        tol = scene.checks.max_overlap_fraction
+        low_z = pos[:, 2] + tol * 2 * radii < radii  # penetrates the floor beyond the overlap bound
+        out = low_z | (pos[:, 2] - radii > box.height)
+        if box.kind == "walled":
+            for ax, length in ((0, box.length_x), (1, box.length_y)):
+                out |= (pos[:, ax] + tol * 2 * radii < radii) | (pos[:, ax] - tol * 2 * radii > length - radii)
+        if out.any():
+            k = int(np.flatnonzero(out)[0])
+            raise UnstableRun(f"particle {pid(k)} left the box {where}: position {pos[k].tolist()} m, "
+                              f"radius {radii[k]:.4g} m")
+        # largest overlap between spheres, from geometry (periodic in x, y)
+        if box.kind == "periodic":
+            wrapped = pos.copy()
+            wrapped[:, :2] = np.mod(wrapped[:, :2], [box.length_x, box.length_y])
+            wrapped[:, 2] -= wrapped[:, 2].min()
+            span = max(float(wrapped[:, 2].max()) * 2 + 1.0, 1.0)
+            tree = cKDTree(wrapped, boxsize=[box.length_x, box.length_y, span])
+        else:
+            wrapped = pos
+            tree = cKDTree(wrapped)
+        pairs = tree.query_pairs(2 * float(radii.max()), output_type="ndarray")
+        if len(pairs):
+            d = wrapped[pairs[:, 0]] - wrapped[pairs[:, 1]]
+            if box.kind == "periodic":
+                for ax, length in ((0, box.length_x), (1, box.length_y)):
+                    d[:, ax] -= length * np.round(d[:, ax] / length)
+            overlap = radii[pairs[:, 0]] + radii[pairs[:, 1]] - np.linalg.norm(d, axis=1)
+            ratio = overlap / (2 * np.minimum(radii[pairs[:, 0]], radii[pairs[:, 1]]))
+            k = int(np.argmax(ratio))
+            if ratio[k] > tol:
+                i, j = pairs[k]
+                raise UnstableRun(f"particles {pid(i)} and {pid(j)} overlap by {ratio[k]:.3g} of the smaller diameter "
+                                  f"(limit checks.max_overlap_fraction = {tol}) {where}: the contact is too soft for "
+                                  "the impact speed, or the time step too large")
+        ke = 0.5 * float(np.sum(mass * np.sum(vel ** 2, 1))) + 0.4 * float(np.sum(mass * radii ** 2 * np.sum(angvel ** 2, 1)))
+        released = sum(self.mass_of[b] * (scene.gravity * (self.z0[b] - O.bodies[b].state.pos[2])
+                                          + 0.5 * scene.insertion.velocity ** 2) for b in self.z0)
+        allowance = 0.02 * abs(released) + 1e-3 * len(ids) * self.ke_scale
+        if ke > released + allowance + self.preexisting_energy:
+            raise UnstableRun(f"kinetic energy {ke:.4g} J exceeds the {released:.4g} J that gravity has supplied {where}: "
+                              "energy is being created, the integration is unstable (reduce time_step.fraction)")
+        return ke
+
+    # ------------------------------------------------------------------ the run
+    def provenance(self) -> dict:
+        O = self.engine.O
+        return {
+            "engine": "yade", "yade_version": self.engine.yade_version(), "numpy_version": np.__version__,
+            "python": sys.version.split()[0], "host": platform.node(), "git_commit": git_commit(),
+            "seed": self.scene.seed, "scene_id": self.scene.identity(), "dt_s": O.dt,
+            "rayleigh_time_s": contact.scene_rayleigh_time(self.scene),
+            "steps": int(O.iter - self.steps0), "simulated_time_s": float(O.time - self.t0),
+            "wall_time_s": self.wall_time(), "omp_threads": os.environ.get("OMP_NUM_THREADS", "?"),
+            "n_particles": self.n_inserted + self.preexisting, "n_deferred_at_insertion": self.deferred_total,
+            "status_message": self.message, "layer": self.layer,
+        }
+
+    def wall_time(self):
+        return self.wall_before + time.time() - self.wall_start
+
+    def bed(self):
+        hist = {k: np.asarray(v) for k, v in self.history.items()}
+        return self.ys.to_bed(status=self.status, provenance=self.provenance(), history=hist)
+
+    def save(self):
+        if self.out_dir is None:
+            return None
+        os.makedirs(self.out_dir, exist_ok=True)
+        return self.bed().save(os.path.join(self.out_dir, "bed.npz"))
+
+    def run(self):
+        """Insert and settle; returns the :class:`Bed`.  Raises UnstableRun (state saved)."""
+        O, scene = self.engine.O, self.scene
+        chunk = max(1, int(round(scene.stopping.check_interval / O.dt)))
+        last_print = 0.0
+        try:
+            while True:
+                if self.insertion_due():
+                    self.insert_group()
+                steps = chunk
+                if self.queue and scene.insertion.interval != "auto":
+                    steps = max(1, min(chunk, int(math.ceil((self.next_insert_time - O.time) / O.dt - 1e-9))))
+                it0, w0 = O.iter, time.time()
+                O.run(steps, True)
+                ke = self.check_invariants()
+                n_now = len(self.ys.sphere_ids)
+                ke_star = ke / (max(n_now, 1) * self.ke_scale)
+                self.history["time"].append(O.time - self.t0)
+                self.history["ke_star"].append(ke_star)
+                self.history["n_inserted"].append(self.n_inserted)
+                if self.progress and time.time() - last_print > 5.0:
+                    rate = (O.iter - it0) / max(time.time() - w0, 1e-9)
+                    self.log(f"[{scene.name}] inserted {self.n_inserted}/{self.n_total}  KE* {ke_star:.3e}  "
+                             f"t {O.time - self.t0:.4f} s  {rate:.0f} steps/s  {rate * n_now:.3g} particle-steps/s")
+                    last_print = time.time()
+                if not self.queue and ke_star < scene.stopping.ke_threshold:
+                    self.quiet_checks += 1
+                    if self.quiet_checks >= SETTLE_CHECKS:
+                        self.status = SETTLED
+                        self.message = f"KE* {ke_star:.3g} < {scene.stopping.ke_threshold} at {SETTLE_CHECKS} checks"
+                        break
+                else:
+                    self.quiet_checks = 0
+                if O.time - self.t0 >= scene.stopping.max_time:
+                    self.status = NOT_SETTLED
+                    self.message = (f"stopping.max_time = {scene.stopping.max_time} s reached with KE* {ke_star:.3g} "
+                                    f"(threshold {scene.stopping.ke_threshold}) and {len(self.queue)} particles not inserted")
+                    self.log(f"[{scene.name}] NOT SETTLED: {self.message}")
+                    break
+                if self.checkpoint_every and time.time() - self._last_checkpoint > self.checkpoint_every:
+                    self.checkpoint()
+        except UnstableRun as exc:
+            self.status = UNSTABLE
+            self.message = str(exc)
+            self.save()
+            raise
+        self.save()
+        return self.bed()
+
+    # ------------------------------------------------------------------ checkpoints
+    def checkpoint(self):
+        """Save the simulation and the driver state (atomically) to out_dir/checkpoint.*"""
+        if self.out_dir is None:
+            return
+        O = self.engine.O
+        os.makedirs(self.out_dir, exist_ok=True)
+        sim = os.path.join(self.out_dir, "checkpoint.yade.gz")
+        tmp = os.path.join(self.out_dir, f"checkpoint.{os.getpid()}.tmp.yade.gz")
+        O.save(tmp)
+        state = {
+            "scene": self.scene.to_dict(), "ys": self.ys.state(), "queue": self.queue,
+            "body_of": {str(k): v for k, v in self.body_of.items()}, "z0": {str(k): v for k, v in self.z0.items()},
+            "mass_of": {str(k): v for k, v in self.mass_of.items()}, "last_group": self.last_group,
+            "next_insert_time": self.next_insert_time, "t0": self.t0, "history": self.history,
+            "quiet_checks": self.quiet_checks, "wall_time": self.wall_time(), "steps0": self.steps0,
+            "rng": self.rng.bit_generator.state, "layer": self.layer, "first_particle_id": self.first_particle_id,
+            "preexisting": self.preexisting, "preexisting_energy": self.preexisting_energy,
+            "deferred_total": self.deferred_total, "radii": self.radii.tolist(), "material_names": self.material_names,
+            "sim_file": os.path.basename(sim), "time": O.time, "iter": O.iter,
+        }
+        os.replace(tmp, sim)
+        atomic_write(os.path.join(self.out_dir, "checkpoint.json"), json.dumps(state))
+        self._last_checkpoint = time.time()
+        self.log(f"[{self.scene.name}] checkpoint at t = {O.time:.4f} s ({self.n_inserted}/{self.n_total} inserted)")
+
+    @classmethod
+    def resume(cls, out_dir, progress=True, checkpoint_every=None, log=None):
+        """Continue a run from out_dir/checkpoint.* (written by ``checkpoint``)."""
+        from . import engine
+
+        with open(os.path.join(out_dir, "checkpoint.json")) as fh:
+            state = json.load(fh)
+        scene = scene_from_dict(state["scene"])
+        engine.O.load(os.path.join(out_dir, state["sim_file"]))
+        if abs(engine.O.time - state["time"]) > 1e-12 or engine.O.iter != state["iter"]:
+            raise RuntimeError(f"checkpoint files in {out_dir} do not belong together")
+        ys = engine.YadeScene.attach(scene, state["ys"])
+        self = cls.__new__(cls)
+        self.engine = engine
+        self.scene = scene
+        self.out_dir = out_dir
+        self.progress = progress
+        self.log = log or (lambda msg: print(msg, flush=True))
+        self.checkpoint_every = checkpoint_every
+        self.layer = state["layer"]
+        self.rng = np.random.default_rng()
+        self.rng.bit_generator.state = state["rng"]
+        self.radii = np.array(state["radii"])
+        self.material_names = state["material_names"]
+        self.first_particle_id = state["first_particle_id"]
+        self.queue = state["queue"]
+        self.ys = ys
+        self.body_of = {int(k): v for k, v in state["body_of"].items()}
+        self.z0 = {int(k): v for k, v in state["z0"].items()}
+        self.mass_of = {int(k): v for k, v in state["mass_of"].items()}
+        self.last_group = state["last_group"]
+        self.next_insert_time = state["next_insert_time"]
+        self.t0 = state["t0"]
+        self.history = state["history"]
+        self.quiet_checks = state["quiet_checks"]
+        self.wall_start = time.time()
+        self.wall_before = state["wall_time"]
+        self.steps0 = state["steps0"]
+        self.status = RUNNING
+        self.message = ""
+        self.ke_scale = contact.ke_star_scale(scene)
+        self.r_max = float(self.radii.max())
+        self._last_checkpoint = time.time()
+        self.deferred_total = state["deferred_total"]
+        self.preexisting = state["preexisting"]
+        self.preexisting_energy = state["preexisting_energy"]
+        self.log(f"[{scene.name}] resumed at t = {engine.O.time:.4f} s ({self.n_inserted}/{self.n_total} inserted)")
+        return self
+
+
+def deposit(scene, out_dir=None, **kwargs):
+    """Run one deposition of ``scene``; returns the settled (or not settled) :class:`Bed`."""
+    return Deposition(scene, out_dir, **kwargs).run()

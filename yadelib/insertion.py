@@ -1,0 +1,85 @@
+"""Random placement of an insertion group without overlap (engine-free, numpy only).
+
+The seed (section 3.2.1, Fig. 3.3): "a group of particles of desired size distribution" is
+inserted "into a relatively small volume above the bed"; "the spatial distribution of
+particles in this insertion volume is random".  We place the group by random sequential
+addition: each particle gets up to ``max_attempts`` uniform random positions inside the
+volume and takes the first that overlaps neither a particle of the group nor one already
+in the volume (periodic images along periodic axes).  A particle that finds no place is
+*deferred*: it is handed back and inserted with the next group, so a group that is too
+dense is split, never placed overlapping.  ``check_group_fits`` refuses, before any
+simulation, a group whose solid volume exceeds ``MAX_GROUP_FILL`` of the insertion volume.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+# Random sequential addition of equal spheres jams near a volume fraction of 0.38; above
+# about 0.3 placement becomes slow and poly-disperse groups start to be split.
+MAX_GROUP_FILL = 0.30
+
+
+def insertion_region(scene, z_bottom=None, r_max=0.0):
+    """(low, high) corners [m] of the volume where centres may go: the box area (less r_max
+    from side walls of a walled box) between z_bottom and z_bottom + thickness."""
+    box, ins = scene.box, scene.insertion
+    zb = ins.z_bottom if z_bottom is None else z_bottom
+    zt = zb + (ins.z_top - ins.z_bottom)
+    margin = 0.0 if box.kind == "periodic" else r_max
+    return (np.array([margin, margin, zb]), np.array([box.length_x - margin, box.length_y - margin, zt]))
+
+
+def check_group_fits(scene, group_volume: float):
+    """Raise ConfigError (insertion.group_size) if a group cannot be placed at random."""
+    from .config import ConfigError
+
+    ins, box = scene.insertion, scene.box
+    volume = box.length_x * box.length_y * (ins.z_top - ins.z_bottom)
+    fill = group_volume / volume
+    if fill > MAX_GROUP_FILL:
+        raise ConfigError("insertion.group_size", ins.group_size,
+                          f"a group's solid volume is {fill:.0%} of the insertion volume; random placement "
+                          f"without overlap needs at most {MAX_GROUP_FILL:.0%}: use smaller groups or a taller "
+                          "insertion volume")
+
+
+def place_group(radii, low, high, rng, periodic_lengths=(0.0, 0.0), existing_positions=None,
+                existing_radii=None, max_attempts=200):
+    """Positions for spheres of ``radii`` inside [low + r, high - r] in z and [low, high] in x, y
+    without overlap.  Returns (positions (k, 3), placed index array, deferred index array)."""
+    radii = np.asarray(radii, float)
+    low, high = np.asarray(low, float), np.asarray(high, float)
+    per = np.asarray(periodic_lengths, float)
+    pos_list = [] if existing_positions is None else list(np.asarray(existing_positions, float).reshape(-1, 3))
+    rad_list = [] if existing_radii is None else list(np.asarray(existing_radii, float))
+    pos = np.array(pos_list).reshape(-1, 3)
+    rad = np.array(rad_list)
+    placed, deferred, out = [], [], []
+    for k, r in enumerate(radii):
+        lo = low + np.array([0.0 if per[0] else r, 0.0 if per[1] else r, r])
+        hi = high - np.array([0.0 if per[0] else r, 0.0 if per[1] else r, r])
+        if np.any(hi < lo):
+            deferred.append(k)
+            continue
+        trials = lo + rng.random((max_attempts, 3)) * (hi - lo)
+        ok_at = None
+        if len(pos) == 0:
+            ok_at = 0
+        else:
+            # test all candidate positions against all placed spheres at once
+            d = trials[:, None, :] - pos[None, :, :]
+            for ax in (0, 1):
+                if per[ax] > 0:
+                    d[..., ax] -= per[ax] * np.round(d[..., ax] / per[ax])
+            free = np.all(np.einsum("ijk,ijk->ij", d, d) >= (rad[None, :] + r) ** 2, axis=1)
+            hits = np.flatnonzero(free)
+            ok_at = int(hits[0]) if len(hits) else None
+        if ok_at is None:
+            deferred.append(k)
+            continue
+        p = trials[ok_at]
+        pos = np.vstack([pos, p])
+        rad = np.append(rad, r)
+        placed.append(k)
+        out.append(p)
+    return np.array(out).reshape(-1, 3), np.array(placed, int), np.array(deferred, int)
