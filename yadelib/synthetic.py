@@ -1,0 +1,100 @@
+"""Synthetic beds without an engine: for tests, checks and benchmarks of the analysis.
+
+* :func:`lattice_bed` -- spheres on a simple-cubic lattice resting on the floor (known
+  answers: layer heights, coordination, packing fraction pi/6).
+* :func:`sequential_deposition` -- a random bed built by random sequential deposition:
+  each sphere falls vertically at a random (x, y) until it touches the floor or a sphere
+  already placed, after trying ``n_trials`` nearby drop points and keeping the lowest
+  (a cheap stand-in for rolling into a hollow).  No two spheres overlap.  The result is a
+  loose random bed (packing fraction about 0.49 in the bulk with the defaults) with a rough top; it is
+  not a mechanically stable packing and not a substitute for a DEM deposition.
+
+Floor at z = 0, box [0, Lx] x [0, Ly] x [0, H], SI units, seeded by
+``numpy.random.Generator``.  Engine-free (numpy only).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .bed import Bed
+
+
+def lattice_bed(radius: float, nx: int, ny: int, nz: int, *, spacing: float = None,
+                periodic: bool = True, height: float = None) -> Bed:
+    """nx x ny x nz spheres of ``radius`` [m] on a simple-cubic lattice of ``spacing``
+    (default 2 r: touching), the first layer resting on the floor (centres at z = r),
+    layer k at z = r + k spacing.  The box is nx spacing by ny spacing, periodic in x, y
+    when ``periodic``; ``height`` defaults to twice the top of the lattice."""
+    if radius <= 0:
+        raise ValueError(f"radius = {radius!r}: must be > 0")
+    if min(nx, ny, nz) < 1:
+        raise ValueError(f"nx, ny, nz = {nx}, {ny}, {nz}: must all be >= 1")
+    a = 2.0 * radius if spacing is None else float(spacing)
+    if a < 2.0 * radius:
+        raise ValueError(f"spacing = {a!r}: must be >= 2 radius = {2 * radius!r} (no overlaps)")
+    i, j, k = np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij")
+    pos = np.stack([(i.ravel() + 0.5) * a, (j.ravel() + 0.5) * a, radius + k.ravel() * a], 1)
+    top = radius + (nz - 1) * a + radius
+    return Bed(positions=pos, radii=np.full(len(pos), radius), box_low=[0.0, 0.0, 0.0],
+               box_high=[nx * a, ny * a, 2.0 * top if height is None else height],
+               periodic=[periodic, periodic, False], status="synthetic", engine="lattice")
+
+
+def _rest_heights(x, y, r, pos, radii, lengths, periodic):
+    """Height z at which a sphere of radius r dropped at each (x[k], y[k]) first touches the
+    floor or a placed sphere."""
+    z = np.full(len(x), float(r))
+    if len(pos) == 0:
+        return z
+    dx = x[:, None] - pos[None, :, 0]
+    dy = y[:, None] - pos[None, :, 1]
+    if periodic:
+        dx -= lengths[0] * np.round(dx / lengths[0])
+        dy -= lengths[1] * np.round(dy / lengths[1])
+    reach2 = (r + radii[None, :]) ** 2 - dx * dx - dy * dy
+    contact = np.where(reach2 > 0, pos[None, :, 2] + np.sqrt(np.clip(reach2, 0, None)), -np.inf)
+    return np.maximum(z, contact.max(axis=1))
+
+
+def sequential_deposition(radii, length_x: float, length_y: float, rng: np.random.Generator, *,
+                          periodic: bool = True, n_trials: int = 60, roll_distance: float = None,
+                          height: float = None) -> Bed:
+    """A random bed of the spheres ``radii`` [m] (placed in the given order) in a
+    length_x by length_y box [m], by random sequential deposition (module docstring).
+    Each sphere tries ``n_trials`` drop points within ``roll_distance`` (default: 1.5 of
+    its diameter) of a random point and rests at the lowest.  Walled boxes keep every sphere
+    inside x, y."""
+    radii = np.asarray(radii, float).ravel()
+    if len(radii) == 0 or np.any(radii <= 0):
+        raise ValueError("radii: need at least one sphere, all radii > 0")
+    lengths = np.array([length_x, length_y], float)
+    if np.any(lengths <= 2 * radii.max()):
+        raise ValueError(f"length_x, length_y = {length_x!r}, {length_y!r}: must exceed the largest diameter")
+    pos = np.zeros((len(radii), 3))
+    for n, r in enumerate(radii):
+        reach = 3.0 * r if roll_distance is None else float(roll_distance)
+        if periodic:
+            centre = rng.random(2) * lengths
+        else:
+            centre = r + rng.random(2) * (lengths - 2 * r)
+        ang = rng.random(n_trials) * 2 * np.pi
+        rad = reach * np.sqrt(rng.random(n_trials))
+        rad[0] = 0.0
+        x = centre[0] + rad * np.cos(ang)
+        y = centre[1] + rad * np.sin(ang)
+        if periodic:
+            x, y = np.mod(x, lengths[0]), np.mod(y, lengths[1])
+        else:
+            x, y = np.clip(x, r, lengths[0] - r), np.clip(y, r, lengths[1] - r)
+        # only spheres within reach of the trial disc can be touched
+        near = pos[:n, :2] - centre
+        if periodic:
+            near -= lengths * np.round(near / lengths)
+        near = np.flatnonzero(np.hypot(near[:, 0], near[:, 1]) < reach + r + radii[:n] + 1e-12)
+        z = _rest_heights(x, y, r, pos[near], radii[near], lengths, periodic)
+        best = int(np.argmin(z))
+        pos[n] = (x[best], y[best], z[best])
+    top = float(np.max(pos[:, 2] + radii))
+    return Bed(positions=pos, radii=radii, box_low=[0.0, 0.0, 0.0],
+               box_high=[length_x, length_y, 2.0 * top if height is None else height],
+               periodic=[periodic, periodic, False], status="synthetic", engine="sequential_deposition")
