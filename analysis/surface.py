@@ -15,6 +15,11 @@ Measures over the cells (all cells have the same area):
   RMS roughness R_q = sqrt(<(h - <h>)^2>)   [m]
   peak-to-valley R_t = max h - min h         [m]
 
+Probe.  With ``probe_radius`` rho > 0 the map is what a ball of radius rho lowered vertically
+onto the bed touches (a stylus profilometer): h = max_i [z_i + sqrt((r_i + rho)^2 - rho_i^2)]
+- rho.  Peaks are unchanged; gaps narrower than the probe (vertical lines of sight down
+between spheres, common in loose beds) no longer count as valleys.  rho = 0 is the plain map.
+
 Pitfalls: even a perfect layer is rough at the scale of the sphere caps (a square monolayer
 of touching spheres of radius r on the floor has <h> = 5 pi r / 12 and R_q = r sqrt(17 pi /
 24 - 25 pi^2 / 144) = 0.715 r), so compare surfaces of the same powder.  A hole between
@@ -62,7 +67,7 @@ def _grid(low, high, cell_size):
     return lengths, counts, lengths / counts
 
 
-def height_map_arrays(positions, radii, box_low, box_high, periodic, cell_size=None):
+def height_map_arrays(positions, radii, box_low, box_high, periodic, cell_size=None, probe_radius=0.0):
     """Height map (module docstring) of spheres ``positions`` (N, 3), ``radii`` (N,) [m] in
     the box [box_low, box_high] with ``periodic`` (3,) bool.  Returns (heights (nx, ny),
     x centres (nx,), y centres (ny,), (dx, dy)).  cell_size [m] defaults to r_min / 4."""
@@ -76,14 +81,17 @@ def height_map_arrays(positions, radii, box_low, box_high, periodic, cell_size=N
         cell_size = float(r.min()) / 4.0
     lengths, (nx, ny), (dx, dy) = _grid(low, box_high, cell_size)
     heights = np.full(nx * ny, low[2])
+    if not (np.isfinite(probe_radius) and probe_radius >= 0):
+        raise ValueError(f"probe_radius = {probe_radius!r}: must be a finite length >= 0 [m]")
     if len(r):
+        rp = r + probe_radius  # a probe ball's centre touches sphere i at distance r_i + rho
         # a fixed stencil of cells around each centre, big enough for the largest sphere
-        kx, ky = int(np.ceil(r.max() / dx)) + 1, int(np.ceil(r.max() / dy)) + 1
+        kx, ky = int(np.ceil(rp.max() / dx)) + 1, int(np.ceil(rp.max() / dy)) + 1
         ox, oy = np.meshgrid(np.arange(-kx, kx + 1), np.arange(-ky, ky + 1), indexing="ij")
         ox, oy = ox.ravel(), oy.ravel()
         per_batch = max(1, _CHUNK // len(ox))
         for start in range(0, len(r), per_batch):
-            p, rr = pos[start:start + per_batch], r[start:start + per_batch]
+            p, rr = pos[start:start + per_batch], rp[start:start + per_batch]
             ix = np.floor((p[:, 0] - low[0]) / dx).astype(int)[:, None] + ox[None, :]
             iy = np.floor((p[:, 1] - low[1]) / dy).astype(int)[:, None] + oy[None, :]
             # displacement from the unwrapped cell centre is the minimum image
@@ -97,7 +105,7 @@ def height_map_arrays(positions, radii, box_low, box_high, periodic, cell_size=N
                 else:
                     ok &= (idx >= 0) & (idx < n)
             flat = (ix * ny + iy)[ok]
-            value = (p[:, 2:3] + np.sqrt(np.where(ok, cap2, 0.0)))[ok]
+            value = (p[:, 2:3] + np.sqrt(np.where(ok, cap2, 0.0)))[ok] - probe_radius
             order = np.lexsort((value, flat))
             flat, value = flat[order], value[order]
             last = np.r_[flat[1:] != flat[:-1], True]
@@ -107,9 +115,10 @@ def height_map_arrays(positions, radii, box_low, box_high, periodic, cell_size=N
     return heights.reshape(nx, ny), x, y, (float(dx), float(dy))
 
 
-def height_map(bed, cell_size=None):
+def height_map(bed, cell_size=None, probe_radius=0.0):
     """Height map of a :class:`yadelib.bed.Bed`: (heights (nx, ny), x, y, (dx, dy))."""
-    return height_map_arrays(bed.positions, bed.radii, bed.box_low, bed.box_high, bed.periodic, cell_size)
+    return height_map_arrays(bed.positions, bed.radii, bed.box_low, bed.box_high, bed.periodic,
+                             cell_size, probe_radius)
 
 
 def measures_of_heights(heights, x=None, y=None, cell_size=(np.nan, np.nan)) -> SurfaceMeasures:
@@ -125,7 +134,7 @@ def measures_of_heights(heights, x=None, y=None, cell_size=(np.nan, np.nan)) -> 
                            peak_to_valley=float(h.max() - h.min()))
 
 
-def surface_measures(bed, cell_size=None) -> SurfaceMeasures:
+def surface_measures(bed, cell_size=None, probe_radius=0.0) -> SurfaceMeasures:
     """Height map of ``bed`` and its mean height, RMS roughness and peak-to-valley [m]."""
-    heights, x, y, cells = height_map(bed, cell_size)
+    heights, x, y, cells = height_map(bed, cell_size, probe_radius)
     return measures_of_heights(heights, x, y, cells)

@@ -58,25 +58,33 @@ def _rest_heights(x, y, r, pos, radii, lengths, periodic):
 
 def sequential_deposition(radii, length_x: float, length_y: float, rng: np.random.Generator, *,
                           periodic: bool = True, n_trials: int = 60, roll_distance: float = None,
-                          height: float = None) -> Bed:
+                          n_sites: int = 4, height: float = None) -> Bed:
     """A random bed of the spheres ``radii`` [m] (placed in the given order) in a
     length_x by length_y box [m], by random sequential deposition (module docstring).
     Each sphere tries ``n_trials`` drop points within ``roll_distance`` (default: 1.5 of
-    its diameter) of a random point and rests at the lowest.  Walled boxes keep every sphere
-    inside x, y."""
+    its diameter) of a drop site and rests at the lowest.  The drop site is the lowest of
+    ``n_sites`` random cells of a coarse map of the bed top (cells one mean diameter wide;
+    1 = a uniformly random site), which keeps the top from growing columns and deep holes.
+    Walled boxes keep every sphere inside x, y."""
     radii = np.asarray(radii, float).ravel()
     if len(radii) == 0 or np.any(radii <= 0):
         raise ValueError("radii: need at least one sphere, all radii > 0")
     lengths = np.array([length_x, length_y], float)
     if np.any(lengths <= 2 * radii.max()):
         raise ValueError(f"length_x, length_y = {length_x!r}, {length_y!r}: must exceed the largest diameter")
+    if n_sites < 1 or n_trials < 1:
+        raise ValueError(f"n_sites = {n_sites!r}, n_trials = {n_trials!r}: must be >= 1")
     pos = np.zeros((len(radii), 3))
+    cells = np.maximum(1, (lengths / (2.0 * radii.mean())).astype(int))
+    cell = lengths / cells
+    top_map = np.zeros(cells)  # highest sphere top with its centre in each cell
     for n, r in enumerate(radii):
         reach = 3.0 * r if roll_distance is None else float(roll_distance)
-        if periodic:
-            centre = rng.random(2) * lengths
-        else:
-            centre = r + rng.random(2) * (lengths - 2 * r)
+        site = rng.integers(0, cells, size=(n_sites, 2))
+        site = site[int(np.argmin(top_map[site[:, 0], site[:, 1]]))]
+        centre = (site + rng.random(2)) * cell
+        if not periodic:
+            centre = np.clip(centre, r, lengths - r)
         ang = rng.random(n_trials) * 2 * np.pi
         rad = reach * np.sqrt(rng.random(n_trials))
         rad[0] = 0.0
@@ -94,6 +102,8 @@ def sequential_deposition(radii, length_x: float, length_y: float, rng: np.rando
         z = _rest_heights(x, y, r, pos[near], radii[near], lengths, periodic)
         best = int(np.argmin(z))
         pos[n] = (x[best], y[best], z[best])
+        c = np.minimum((pos[n, :2] / cell).astype(int), cells - 1)
+        top_map[c[0], c[1]] = max(top_map[c[0], c[1]], z[best] + r)
     top = float(np.max(pos[:, 2] + radii))
     return Bed(positions=pos, radii=radii, box_low=[0.0, 0.0, 0.0],
                box_high=[length_x, length_y, 2.0 * top if height is None else height],
