@@ -108,3 +108,62 @@ def sequential_deposition(radii, length_x: float, length_y: float, rng: np.rando
     return Bed(positions=pos, radii=radii, box_low=[0.0, 0.0, 0.0],
                box_high=[length_x, length_y, 2.0 * top if height is None else height],
                periodic=[periodic, periodic, False], status="synthetic", engine="sequential_deposition")
+
+
+def defective_lattice_bed(radius: float, nx: int, ny: int, nz: int, rng: np.random.Generator, *,
+                          jitter: float = 0.1, protrusion_fraction: float = 0.05,
+                          adatom_fraction: float = 0.05, periodic: bool = True) -> Bed:
+    """A layered bed with a known top: square layers of spheres of ``radius`` [m] (spacing
+    2 r) stacked as face-centred cubic seen along [001] (layer k shifted by (r, r) when k is
+    odd, layer spacing sqrt(2) r + 2 jitter r, so no vertical line of sight reaches the
+    floor), every centre moved up or down by up to ``jitter`` r; then a fraction of the top
+    layer raised by 0.3-0.95 r (protrusions) and spheres resting in a fraction of the
+    hollows of the top layer (adatoms, each touching the highest of its four neighbours).
+    Layer k has ``layers == k``, adatoms ``nz``.  ``provenance`` lists "protrusions",
+    "adatoms" (indices) and "top_layer_height" (the centre plane of the unperturbed top
+    layer) [m].  Walled boxes: nx, ny sites per layer without the shift wrapping."""
+    if not 0 <= jitter < 1:
+        raise ValueError(f"jitter = {jitter!r}: must be in [0, 1) (fraction of the radius)")
+    for name, value in (("protrusion_fraction", protrusion_fraction), ("adatom_fraction", adatom_fraction)):
+        if not 0 <= value <= 1:
+            raise ValueError(f"{name} = {value!r}: must be in [0, 1]")
+    if min(nx, ny, nz) < 2:
+        raise ValueError(f"nx, ny, nz = {nx}, {ny}, {nz}: must all be >= 2")
+    r = float(radius)
+    a = 2.0 * r
+    spacing = np.sqrt(2.0) * r + 2.0 * jitter * r
+    i, j, k = np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij")
+    i, j, k = i.ravel(), j.ravel(), k.ravel()
+    shift = np.where(k % 2 == 1, r, 0.0)
+    z0 = r * (1.0 + jitter)
+    z = z0 + k * spacing + rng.uniform(-jitter, jitter, len(k)) * r
+    pos = np.stack([(i + 0.5) * a + shift, (j + 0.5) * a + shift, z], 1)
+    top = np.flatnonzero(k == nz - 1)
+    raised = rng.choice(top, size=int(round(protrusion_fraction * len(top))), replace=False)
+    pos[raised, 2] += rng.uniform(0.3, 0.95, len(raised)) * r
+    # hollow (p, q) lies between top-layer sites (p, q), (p+1, q), (p, q+1), (p+1, q+1)
+    top_z = np.empty((nx, ny))
+    top_z[i[top], j[top]] = pos[top, 2]
+    hx, hy = (nx, ny) if periodic else (nx - 1, ny - 1)
+    chosen = rng.choice(hx * hy, size=int(round(adatom_fraction * hx * hy)), replace=False)
+    top_shift = r if (nz - 1) % 2 == 1 else 0.0
+    ad = []
+    for c in chosen:
+        p, q = c % hx, c // hx
+        zs = [top_z[(p + dp) % nx, (q + dq) % ny] for dp in (0, 1) for dq in (0, 1)]
+        ad.append(((p + 1.0) * a + top_shift, (q + 1.0) * a + top_shift, max(zs) + np.sqrt(2.0) * r))
+    ad = np.array(ad).reshape(-1, 3)
+    positions = np.vstack([pos, ad])
+    if periodic:
+        positions[:, 0] = np.mod(positions[:, 0], nx * a)
+        positions[:, 1] = np.mod(positions[:, 1], ny * a)
+    layers = np.concatenate([k, np.full(len(ad), nz)])
+    height = 2.0 * float(np.max(positions[:, 2]) + r)
+    n_lattice = len(pos)
+    return Bed(positions=positions, radii=np.full(len(positions), r), box_low=[0.0, 0.0, 0.0],
+               box_high=[nx * a + (0.0 if periodic else r), ny * a + (0.0 if periodic else r), height],
+               periodic=[periodic, periodic, False], layers=layers,
+               status="synthetic", engine="defective_lattice",
+               provenance={"protrusions": sorted(int(x) for x in raised),
+                           "adatoms": list(range(n_lattice, n_lattice + len(ad))),
+                           "top_layer_height": float(z0 + (nz - 1) * spacing)})
