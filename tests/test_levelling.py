@@ -333,3 +333,21 @@ def test_levelling_and_surface_import_without_yade():
             "assert not any(m.startswith('yade.') for m in sys.modules)")
     root = __file__.rsplit("/tests/", 1)[0]
     subprocess.run([sys.executable, "-c", code, root], check=True)
+
+
+def test_level_experiment_writes_report_beds_and_figures(tmp_path):
+    from experiments.level import run
+
+    bed = random_bed(3, n=300)
+    report = run(bed, str(tmp_path))
+    for name in ("levelling.json", "levelling_side_views.png", "levelling_height_maps.png",
+                 "levelled_cut_plane.npz", "levelled_iterative_plane.npz"):
+        assert (tmp_path / name).stat().st_size > 0
+    saved = json.loads((tmp_path / "levelling.json").read_text())
+    assert set(saved["methods"]) == {"cut_plane", "iterative_plane"}
+    for name, entry in saved["methods"].items():
+        levelled = Bed.load(tmp_path / f"levelled_{name}.npz")
+        assert levelled.n == bed.n - entry["n_removed"]
+        assert not set(levelled.particle_ids.tolist()) & set(entry["removed_particle_ids"])
+        assert entry["unevenness"]["rms_roughness_m"] > 0
+    assert report["start_plane_height_m"] == pytest.approx(plane_below_surface(bed, bed.diameters.mean()))

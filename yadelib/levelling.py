@@ -338,7 +338,7 @@ def cut_plane(bed: Bed, plane_height: float, *, tolerance: float = None, max_ite
     """Method 1: remove every particle whose centre lies above the plane (u_i > 0).
 
     Same signature as :func:`iterative_plane`; the iteration options (tolerance,
-    max_iterations, limit_fraction, n_bar, max_shift) are checked but not used.  The
+    max_iterations, limit_fraction, max_shift, min_distance) are checked but not used.  The
     amendments are off by default (the seed's plain cut); with ``radius_dependent_plane``
     particle i is cut at h + r_max - r_i, and ``protect_supporting`` keeps a particle that
     a kept smaller one rests on.  cell_size, probe_radius [m]: the surface map
@@ -377,9 +377,11 @@ def iterative_plane(bed: Bed, plane_height: float, *, tolerance: float = None, m
 
     plane_height: the starting plane h [m], in [floor, bed top]; tolerance on D [m]
     (default 0.1 mean radius); max_iterations >= 1; limit_fraction: the seed's 0.9 in
-    N_X > 0.9 N̄_X; n_bar: "below_plane" or "initial" (definition of N̄_X); max_shift:
-    how far the plane may move from plane_height [m] (default r_max); cell_size,
-    probe_radius [m]: the surface map of the result (:mod:`analysis.surface`)."""
+    N_X > 0.9 N̄_X; n_bar: "initial" (default) or "below_plane" (definition of N̄_X);
+    max_shift: how far the plane may move from plane_height [m] (default r_max);
+    min_distance [m]: intersected particles nearer than this to their plane are never
+    removed (default 0, the seed's rule); cell_size, probe_radius [m]: the surface map of
+    the result (:mod:`analysis.surface`, default cell r_min / 4 of the input bed)."""
     tol, shift = _check_inputs(bed, plane_height, tolerance, max_iterations, limit_fraction, n_bar, max_shift,
                                 min_distance)
     floor, top = float(bed.box_low[2]), bed.top
