@@ -254,7 +254,9 @@ def test_method2_is_as_even_as_method1_on_random_deposition_beds():
         m1, m2 = cut_plane(bed, h), iterative_plane(bed, h)
         assert m2.n_removed < m1.n_removed
         assert m2.status in ("stationary", "converged", "cycle", "shift_limit")
-        assert m2.bed.top <= h + bed.radii.max() + 2 * bed.radii.max()   # nothing left wholly above
+        r_max = bed.radii.max()
+        assert m1.bed.top <= h + r_max                     # no centre above the plane
+        assert m2.bed.top < m2.plane_height + 2 * r_max    # nothing left wholly above its own plane
         rough1.append(m1.surface.rms_roughness)
         rough2.append(m2.surface.rms_roughness)
     assert np.mean(rough2) <= 1.05 * np.mean(rough1)

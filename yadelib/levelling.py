@@ -83,12 +83,29 @@ cycle).  The result is the visited plane with the smallest D; ``status`` says wh
 
 A random packing does not reach a small tolerance: a plane through it cuts centres spread
 evenly over +-r, so D is r/2 before removals, 0.46 r after the 10 % farthest are gone
-(0.41 r if every removal that lowers D were allowed); 0.42-0.49 r were measured on
-synthetic random beds.  Only a layered surface gets D to a small fraction of r; on a
+(0.41 r if every removal that lowers D were allowed); 0.43 +- 0.05 r (mono) and
+0.45 +- 0.05 r (poly-disperse) were measured on synthetic random beds
+(benchmarks/levelling_unevenness.py).  Only a layered surface gets D to a small fraction of r; on a
 random bed the iteration ends "stationary" with D near 0.45 r.
 
 The levelled bed is ``bed.subset(kept)``; its top surface is measured with
 :mod:`analysis.surface` (mean height, RMS roughness, peak-to-valley).
+
+What to expect (benchmarks/levelling_unevenness.py, synthetic beds): on random
+sequential-deposition beds both methods leave the same RMS roughness within the scatter
+(method 2 / method 1 = 0.99 +- 0.03, mono and poly-disperse), method 2 removing 20-30 %
+fewer particles; on layered beds with protrusions and adatoms (the seed's Fig. 3.4 case)
+method 2 leaves 0.76 of method 1's roughness and removes a quarter as many.
+
+Example::
+
+    from yadelib.bed import Bed
+    from yadelib.levelling import cut_plane, iterative_plane, plane_below_surface
+    bed = Bed.load("results/reference/bed.npz")
+    h = plane_below_surface(bed, depth=bed.diameters.mean())
+    m1, m2 = cut_plane(bed, h), iterative_plane(bed, h)
+    m2.status, m2.plane_height, m2.n_removed, m2.surface.rms_roughness
+    m2.bed.save("results/reference/levelled.npz")
 """
 from __future__ import annotations
 
