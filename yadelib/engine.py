@@ -17,6 +17,10 @@ Pair values come from ``contact.pair_restitution`` / ``pair_friction`` through M
 The floor (and the side walls of a walled box) are thin fixed ``Box`` bodies; in a periodic
 cell the floor spans three periods in x and y (``allowBiggerThanPeriod``).  Boxes get a
 mass of 1 kg so that the viscoelastic law's reduced mass against them is the sphere's mass.
+The collider sorts along z (``sortAxis=2``): its full (re)initialisation walks the sort axis
+from each body's lower to its upper bound, and along x a floor wider than the period wraps
+so that a sphere already within the floor's bounds (a bed restarted from a file, a sphere
+placed near the floor) got no interaction and fell through; along z the floor is thin.
 """
 from __future__ import annotations
 
@@ -121,7 +125,7 @@ class YadeScene:
         O.engines = [
             ForceResetter(),
             InsertionSortCollider([Bo1_Sphere_Aabb(), Bo1_Box_Aabb()], verletDist=0.2 * r_min,
-                                  allowBiggerThanPeriod=True, label="collider"),
+                                  allowBiggerThanPeriod=True, sortAxis=2, label="collider"),
             InteractionLoop([Ig2_Sphere_Sphere_ScGeom(), Ig2_Box_Sphere_ScGeom()], [ip2], [law2], label="loop"),
             NewtonIntegrator(damping=0.0, gravity=(0, 0, -scene.gravity), label="newton"),
         ]
