@@ -23,7 +23,8 @@ Viscoelastic (YADE ``ViscElMat``, linear spring-dashpot): YADE sets, per pair,
 
 Time step: the Rayleigh time of the smallest particle
   T_R = pi R_min sqrt(rho / G) / (0.1631 nu + 0.8766)   [s]
-and a fraction of it (Hertz-Mindlin), or a fraction of t_c (viscoelastic).
+and a fraction of it (Hertz-Mindlin), or a fraction of t_c (viscoelastic), but never more
+than the step that resolves the dashpot to ``RESTITUTION_TOLERANCE`` (``scene_time_step``).
 """
 from __future__ import annotations
 
@@ -200,14 +201,151 @@ def scene_rayleigh_time(scene) -> float:
                for _, m, r_min, _ in _extreme_particles(scene))
 
 
+# --------------------------------------------------------------------------- the discrete impact
+
+RESTITUTION_TOLERANCE = 0.004
+"""Largest relative restitution error |e_measured / e - 1| the time-step rule allows, at the
+worst contact-start phase (0.4 %: inside the 0.5 % that the verification tests demand)."""
+
+WALL_RADIUS_FACTOR = 0.5
+"""YADE's ``Ig2_Box_Sphere_ScGeom`` gives a sphere on a box refR1 = refR2 = R, so Hertz-Mindlin
+uses R_e = R/2 against the floor and walls (Hertz's sphere on a plane has R_e = R): the
+contact is softer, 2^(1/5) = 1.149 times longer and deeper; the restitution does not change."""
+
+_FIRST_OVERLAPS = (np.arange(16) + 0.5) / 16
+_STEP_CAP = 0.5
+
+
+def hertz_time_scale(m_eff, R_eff, E_eff, speed):
+    """T = delta_0 / v with delta_0 = (m* v^2 / (4/3 E* sqrt(R_e)))^(2/5) [s], the unit of time
+    of the dimensionless Hertz impact; the elastic contact lasts 3.218 T."""
+    return (m_eff * speed ** 2 / (4.0 / 3.0 * E_eff * math.sqrt(R_eff))) ** 0.4 / speed
+
+
+def _dimensionless_normal_force(law, restitution):
+    """f(x, u) >= 0 of the dimensionless impact, x = overlap, u = dx/dt (x(0) = 0, u(0) = 1).
+    hertz_mindlin: x^(3/2) + a x^(1/4) u (unit of time T, ``hertz_time_scale``);
+    viscoelastic: (pi^2 + g^2) x + 2 g u, g = -ln e_in (unit of time t_c)."""
+    if law == "hertz_mindlin":
+        a = 2.0 * tsuji_damping_ratio(restitution) * math.sqrt(1.5)
+        return lambda x, u: np.maximum(x ** 1.5 + a * x ** 0.25 * u, 0.0)
+    if law == "viscoelastic":
+        g = -math.log(viscoelastic_input_restitution(restitution))
+        w2 = math.pi ** 2 + g ** 2
+        return lambda x, u: np.maximum(w2 * x + 2.0 * g * u, 0.0)
+    raise ValueError(f"law must be 'hertz_mindlin' or 'viscoelastic', got {law!r}")
+
+
+def leapfrog_restitution(law, restitution, step, first_overlaps=_FIRST_OVERLAPS) -> np.ndarray:
+    """Restitution that YADE's integration gives for a normal impact with time step ``step``
+    (dimensionless: dt / T for hertz_mindlin, dt / t_c for viscoelastic), one value per
+    contact-start phase: ``first_overlaps`` is the overlap at the first step in contact, in
+    units of v dt, in (0, 1].
+
+    The scheme is YADE's: the force at step n uses the overlap x_n and the velocity of the
+    half step before, u_(n-1/2) (``NewtonIntegrator`` leapfrog; Mindlin and ViscEl laws take
+    the bodies' current, half-step velocities), is clipped at 0, and is absent while x_n < 0.
+    The contact start at a random point within a step and the half-step velocity in the
+    dashpot make the error first order in dt, and largest at low e."""
+    f = _dimensionless_normal_force(law, restitution)
+    x = np.asarray(first_overlaps, float) * step
+    u = np.ones_like(x)
+    out = np.full(x.shape, np.nan)
+    for _ in range(int(20.0 / step) + 100):
+        force = np.where(x >= 0.0, f(np.maximum(x, 0.0), u), 0.0)
+        apart = (force == 0.0) & (u < 0.0)
+        out = np.where(np.isnan(out) & apart, -u, out)
+        if not np.isnan(out).any():
+            return out
+        u = u - force * step
+        x = x + u * step
+    raise RuntimeError(f"impact did not end (law {law}, e {restitution}, step {step})")
+
+
+@functools.lru_cache(maxsize=256)
+def restitution_step_limit(law: str, restitution: float, tolerance: float = RESTITUTION_TOLERANCE) -> float:
+    """Largest dimensionless step h (see ``leapfrog_restitution``) for which the restitution
+    error stays within ``tolerance`` at every contact-start phase; at most 0.5."""
+    if restitution >= 1.0:
+        return _STEP_CAP
+
+    def excess(log_h):
+        e = leapfrog_restitution(law, restitution, math.exp(log_h))
+        return float(np.max(np.abs(e / restitution - 1.0))) - tolerance
+
+    hi = math.log(_STEP_CAP)
+    if excess(hi) <= 0:
+        return _STEP_CAP
+    lo = hi
+    while excess(lo) > 0:
+        lo -= math.log(4.0)
+        if lo < math.log(1e-6):
+            raise ValueError(f"no time step resolves restitution {restitution} for {law} within {tolerance}")
+    return math.exp(brentq(excess, lo, lo + math.log(4.0), xtol=1e-3))
+
+
+def _smallest_pairs(scene):
+    """((m* [kg], R_e [m], E* [Pa], e), ...) of the stiffest, lightest contacts: the smallest
+    particles of every pair of components, and of every component on the walls (fixed, so
+    m* = m; R_e = ``WALL_RADIUS_FACTOR`` R as in YADE)."""
+    parts = _extreme_particles(scene)
+    wall = scene.wall_material
+    out = []
+    for i, (_, mi, ri, _) in enumerate(parts):
+        m_i = sphere_mass(ri, mi.density)
+        for _, mj, rj, _ in parts[i:]:
+            m_j = sphere_mass(rj, mj.density)
+            out.append((effective_mass(m_i, m_j), effective_radius(ri, rj),
+                        effective_modulus(mi.youngs_modulus, mi.poisson_ratio, mj.youngs_modulus, mj.poisson_ratio),
+                        pair_restitution(mi, mj)))
+        out.append((m_i, WALL_RADIUS_FACTOR * ri,
+                    effective_modulus(mi.youngs_modulus, mi.poisson_ratio, wall.youngs_modulus, wall.poisson_ratio),
+                    pair_restitution(mi, wall)))
+    return out
+
+
+def restitution_time_step(scene) -> float:
+    """Largest time step [s] that keeps every pair's restitution within ``RESTITUTION_TOLERANCE``
+    (worst contact-start phase) for impacts up to ``reference_speed``: min over the pairs of
+    ``_smallest_pairs`` of h(e) x T, T = ``hertz_time_scale`` at the reference speed
+    (hertz_mindlin) or t_c (viscoelastic), h = ``restitution_step_limit``."""
+    law = scene.contact.law
+    pairs = _smallest_pairs(scene)
+    if law == "viscoelastic":
+        tc = viscoelastic_contact_time(scene)
+        return min(restitution_step_limit(law, e) * tc for *_, e in pairs)
+    v = reference_speed(scene)
+    return min(restitution_step_limit(law, e) * hertz_time_scale(m, R, E, v) for m, R, E, e in pairs)
+
+
 def scene_time_step(scene) -> float:
-    """The time step [s] the scene's ``time_step`` rule gives."""
+    """The time step [s] of the scene's ``time_step`` rule.
+
+    ``fixed``: ``value``.  ``rayleigh`` / ``contact_time``: the smaller of ``fraction`` x T_R
+    (smallest particle) or x t_c, and ``restitution_time_step``, the step that resolves the
+    dashpot.  The second matters at low restitution only.  YADE's integration loses (or, for
+    ViscEl, gains) restitution in proportion to dt (``leapfrog_restitution``), and far more at
+    low e: Hertz-Mindlin, p-p, v = 1 m/s, dt = 0.1 T_R: e = 0.8 -> -0.2 %, 0.5 -> -1.3 %,
+    0.1 -> -12 %; ViscEl at dt = t_c/50: e = 0.8 -> -0.4 %, 0.5 -> -1.8 %, 0.2 -> -9 % (worst phase;
+    ``benchmarks/restitution.py``).  The largest steps within 0.4 % at every phase
+    (``restitution_step_limit``), h = dt/T for Hertz-Mindlin (T = ``hertz_time_scale``; the
+    elastic contact lasts 3.218 T) and dt/t_c for ViscEl:
+
+        e              0.1     0.2     0.5     0.8     0.9
+        Hertz-Mindlin  0.0051  0.0096  0.038   0.15    0.23
+        ViscEl         -       0.00078 0.0039  0.0175  0.033
+
+    The reference scene (PA12_soft, e = 0.8, d_min = 35 um, 0.147 m/s) gets 0.14 T_R from
+    the dashpot, so its 0.1 T_R stands; e = 0.5 there needs 0.035 T_R, e = 0.1 0.0047 T_R.
+    ViscEl at its default t_c/50 gets t_c/57 for e = 0.8."""
     rule = scene.time_step
     if rule.rule == "fixed":
         return rule.value
     if rule.rule == "contact_time":
-        return rule.fraction * viscoelastic_contact_time(scene)
-    return rule.fraction * scene_rayleigh_time(scene)
+        base = rule.fraction * viscoelastic_contact_time(scene)
+    else:
+        base = rule.fraction * scene_rayleigh_time(scene)
+    return min(base, restitution_time_step(scene))
 
 
 def ke_star_scale(scene) -> float:
