@@ -212,7 +212,7 @@ WALL_RADIUS_FACTOR = 0.5
 uses R_e = R/2 against the floor and walls (Hertz's sphere on a plane has R_e = R): the
 contact is softer, 2^(1/5) = 1.149 times longer and deeper; the restitution does not change."""
 
-_FIRST_OVERLAPS = (np.arange(16) + 0.5) / 16
+_FIRST_OVERLAPS = (np.arange(32) + 0.5) / 32
 _STEP_CAP = 0.5
 
 
@@ -246,7 +246,8 @@ def leapfrog_restitution(law, restitution, step, first_overlaps=_FIRST_OVERLAPS)
     half step before, u_(n-1/2) (``NewtonIntegrator`` leapfrog; Mindlin and ViscEl laws take
     the bodies' current, half-step velocities), is clipped at 0, and is absent while x_n < 0.
     The contact start at a random point within a step and the half-step velocity in the
-    dashpot make the error first order in dt, and largest at low e."""
+    dashpot make the error first order in dt, and largest at low e.  It reproduces the e
+    that YADE measures to 1e-6 (``tests/test_contact_laws.py``)."""
     f = _dimensionless_normal_force(law, restitution)
     x = np.asarray(first_overlaps, float) * step
     u = np.ones_like(x)
@@ -264,8 +265,11 @@ def leapfrog_restitution(law, restitution, step, first_overlaps=_FIRST_OVERLAPS)
 
 @functools.lru_cache(maxsize=256)
 def restitution_step_limit(law: str, restitution: float, tolerance: float = RESTITUTION_TOLERANCE) -> float:
-    """Largest dimensionless step h (see ``leapfrog_restitution``) for which the restitution
-    error stays within ``tolerance`` at every contact-start phase; at most 0.5."""
+    """Dimensionless step h (see ``leapfrog_restitution``) below which the restitution error
+    stays within ``tolerance`` at every contact-start phase (32 sampled); at most 0.5.
+
+    At coarse steps (e >= 0.8, about 20 steps per contact) the error wiggles with h; h is
+    the first crossing of ``tolerance`` going up from small steps."""
     if restitution >= 1.0:
         return _STEP_CAP
 
@@ -273,15 +277,20 @@ def restitution_step_limit(law: str, restitution: float, tolerance: float = REST
         e = leapfrog_restitution(law, restitution, math.exp(log_h))
         return float(np.max(np.abs(e / restitution - 1.0))) - tolerance
 
-    hi = math.log(_STEP_CAP)
-    if excess(hi) <= 0:
-        return _STEP_CAP
-    lo = hi
+    # the error is about proportional to h: start at half the linear estimate, then go up
+    h0 = 1e-3
+    err0 = excess(math.log(h0)) + tolerance
+    lo = math.log(min(_STEP_CAP, 0.5 * h0 * tolerance / max(err0, 1e-12)))
     while excess(lo) > 0:
-        lo -= math.log(4.0)
-        if lo < math.log(1e-6):
+        lo -= math.log(2.0)
+        if lo < math.log(1e-7):
             raise ValueError(f"no time step resolves restitution {restitution} for {law} within {tolerance}")
-    return math.exp(brentq(excess, lo, lo + math.log(4.0), xtol=1e-3))
+    step = math.log(1.05)
+    while lo + step <= math.log(_STEP_CAP):
+        if excess(lo + step) > 0:
+            return math.exp(brentq(excess, lo, lo + step, xtol=1e-4))
+        lo += step
+    return _STEP_CAP
 
 
 def _smallest_pairs(scene):
@@ -325,19 +334,20 @@ def scene_time_step(scene) -> float:
     (smallest particle) or x t_c, and ``restitution_time_step``, the step that resolves the
     dashpot.  The second matters at low restitution only.  YADE's integration loses (or, for
     ViscEl, gains) restitution in proportion to dt (``leapfrog_restitution``), and far more at
-    low e: Hertz-Mindlin, p-p, v = 1 m/s, dt = 0.1 T_R: e = 0.8 -> -0.2 %, 0.5 -> -1.3 %,
-    0.1 -> -12 %; ViscEl at dt = t_c/50: e = 0.8 -> -0.4 %, 0.5 -> -1.8 %, 0.2 -> -9 % (worst phase;
-    ``benchmarks/restitution.py``).  The largest steps within 0.4 % at every phase
+    low e: Hertz-Mindlin, p-p, v = 1 m/s, dt = 0.1 T_R: e = 0.8 -> -0.41 %, 0.5 -> -1.8 %,
+    0.1 -> -15 %; ViscEl at dt = t_c/50: e = 0.8 -> -0.42 %, 0.5 -> -1.9 %, 0.2 -> -9.9 %
+    (worst of 8 contact-start phases; the mean over phases is 3-5 times smaller at e = 0.8;
+    ``benchmarks/restitution.py``).  The steps within 0.4 % at every phase
     (``restitution_step_limit``), h = dt/T for Hertz-Mindlin (T = ``hertz_time_scale``; the
     elastic contact lasts 3.218 T) and dt/t_c for ViscEl:
 
         e              0.1     0.2     0.5     0.8     0.9
-        Hertz-Mindlin  0.0051  0.0096  0.038   0.15    0.23
-        ViscEl         -       0.00078 0.0039  0.0175  0.033
+        Hertz-Mindlin  0.0051  0.0095  0.038   0.14    0.21
+        ViscEl         -       0.00077 0.0038  0.017   0.033
 
-    The reference scene (PA12_soft, e = 0.8, d_min = 35 um, 0.147 m/s) gets 0.14 T_R from
+    The reference scene (PA12_soft, e = 0.8, d_min = 35 um, 0.147 m/s) gets 0.134 T_R from
     the dashpot, so its 0.1 T_R stands; e = 0.5 there needs 0.035 T_R, e = 0.1 0.0047 T_R.
-    ViscEl at its default t_c/50 gets t_c/57 for e = 0.8."""
+    ViscEl at its default t_c/50 gets t_c/59 for e = 0.8."""
     rule = scene.time_step
     if rule.rule == "fixed":
         return rule.value
