@@ -43,8 +43,19 @@ def volume_to_number(diameters, volume_fractions) -> np.ndarray:
     return f / f.sum()
 
 
+def _breakpoints(psd: SizeDistribution) -> tuple:
+    """Diameters [m] where a continuous density has a kink or a jump (grid nodes)."""
+    return (psd.d10, psd.d50, psd.d90) if psd.kind == "d10_d50_d90" else ()
+
+
 def _continuous_pdf(psd: SizeDistribution, d: np.ndarray) -> np.ndarray:
-    """Un-normalised density on the distribution's own basis, on grid d."""
+    """Un-normalised density on the distribution's own basis at diameters d (inside the bounds).
+
+    normal, lognormal: the parent density (``mean``, ``std`` of the diameter), cut at the
+    bounds.  d10_d50_d90: ln d = ln D50 + s z, z ~ N(0, 1), with s = ln(D50/D10)/z_90 below
+    D50 and ln(D90/D50)/z_90 above (z_90 = 1.2816), so that 10 % / 50 % / 90 % lie below
+    D10 / D50 / D90; the tails beyond D10 and D90 are cut at the bounds and rescaled to hold
+    10 % each, so the three quantiles stay exact on the stated basis."""
     if psd.kind == "normal":
         if psd.std == 0:
             raise ValueError("a normal distribution with std = 0 has no density; use kind = 'discrete'")
@@ -55,23 +66,29 @@ def _continuous_pdf(psd: SizeDistribution, d: np.ndarray) -> np.ndarray:
         mu = math.log(psd.mean) - 0.5 * s2
         return np.exp(-0.5 * (np.log(d) - mu) ** 2 / s2) / d
     if psd.kind == "d10_d50_d90":
-        # piecewise log-normal: ln d = ln D50 + s z with s below/above D50 from D10/D90
         lo = (math.log(psd.d50) - math.log(psd.d10)) / _Z90
         hi = (math.log(psd.d90) - math.log(psd.d50)) / _Z90
         x = np.log(d) - math.log(psd.d50)
         s = np.where(x < 0, lo, hi)
-        # density of d when z ~ N(0, 1) and ln d = ln D50 + s z: phi(z) / (s d)
-        return np.exp(-0.5 * (x / s) ** 2) / (s * d)
+        pdf = stats.norm.pdf(x / s) / (s * d)  # density of d when ln d = ln D50 + s z
+        below = float(stats.norm.cdf((math.log(psd.d_min) - math.log(psd.d50)) / lo))
+        above = float(stats.norm.sf((math.log(psd.d_max) - math.log(psd.d50)) / hi))
+        tail_lo = 0.1 / (0.1 - below)  # the mass of [d_min, D10] made 10 % again
+        tail_hi = 0.1 / (0.1 - above)
+        return pdf * np.where(d < psd.d10, tail_lo, np.where(d > psd.d90, tail_hi, 1.0))
     raise ValueError(f"not a continuous kind: {psd.kind}")
 
 
 def number_density_grid(psd: SizeDistribution):
-    """(d, cdf) on a fine grid: the number-basis cumulative distribution of a continuous PSD."""
-    d = np.linspace(psd.d_min, psd.d_max, _GRID)
-    p = _continuous_pdf(psd, d)
+    """(d, cdf): the number-basis cumulative distribution of a continuous PSD at grid nodes d
+    [m] (``_GRID`` nodes across the bounds plus the breakpoints), by the midpoint rule cell by
+    cell, so that a jump of the density at a node costs no accuracy."""
+    d = np.union1d(np.linspace(psd.d_min, psd.d_max, _GRID), _breakpoints(psd))
+    mid = 0.5 * (d[1:] + d[:-1])
+    p = _continuous_pdf(psd, mid)
     if psd.basis == "volume":
-        p = p / d ** 3
-    cdf = np.concatenate([[0.0], np.cumsum(0.5 * (p[1:] + p[:-1]) * np.diff(d))])
+        p = p / mid ** 3
+    cdf = np.concatenate([[0.0], np.cumsum(p * np.diff(d))])
     return d, cdf / cdf[-1]
 
 
