@@ -15,7 +15,7 @@ elastic impact (e = 1) with Hertz theory: peak overlap and contact time.
 
 Deterministic (single thread, fixed inputs).  Run:
 
-    OMP_NUM_THREADS=1 /usr/bin/python3 benchmarks/restitution.py          # all tables, about 20 s
+    OMP_NUM_THREADS=1 /usr/bin/python3 benchmarks/restitution.py          # all tables, about 10 s
     OMP_NUM_THREADS=1 /usr/bin/python3 benchmarks/restitution.py --quick  # one phase
 
 The functions ``impact_scene`` and ``measure_impact`` are what the tests use too.
@@ -186,16 +186,12 @@ def restitution_table(base, phases):
                         err = meas / e - 1
                         k = int(np.argmax(np.abs(err)))
                         TR = contact.scene_rayleigh_time(scene)
-                        print(f"{law:14s} {target:8s} {d * 1e6:6.0f} {v:7.2f} {e:6.2f} {scene_dt(scene) / TR:8.4f} "
+                        print(f"{law:14s} {target:8s} {d * 1e6:6.0f} {v:7.2f} {e:6.2f} {contact.scene_time_step(scene) / TR:8.4f} "
                               f"{meas[k]:9.5f} {err[k]:+10.3%} {err.mean():+9.3%}", flush=True)
                         key = (law, e)
                         worst_all[key] = max(worst_all.get(key, 0.0), abs(err[k]))
     print("## largest |error| per law and e:",
           ", ".join(f"{law} e={e}: {w:.3%}" for (law, e), w in worst_all.items()))
-
-
-def scene_dt(scene):
-    return contact.scene_time_step(scene)
 
 
 def step_table(base, phases):
