@@ -1,0 +1,210 @@
+"""Deposition (issue 3): a small scene inserts in groups, settles, and is saved whole.
+
+The scene is ``tests/scenes/small.toml`` (150 soft PA12 particles of the reference PSD in a
+250 x 250 um periodic box, two groups dropped from 400-700 um); a walled variant and a
+too-short run use the same scene through overrides.  Each deposition takes a few seconds.
+"""
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from yadelib import psd
+from yadelib.bed import FLOOR, Bed
+from yadelib.config import ConfigError, load_scene
+from yadelib.insertion import place_group
+
+from conftest import ROOT
+
+SMALL = os.path.join(ROOT, "tests", "scenes", "small.toml")
+
+
+def max_overlap_fraction(bed):
+    """Largest sphere-sphere overlap / smaller diameter, by brute force (periodic x, y)."""
+    p, r = bed.positions, bed.radii
+    d = p[:, None, :] - p[None, :, :]
+    for ax in np.flatnonzero(bed.periodic):
+        d[..., ax] -= bed.box_lengths[ax] * np.round(d[..., ax] / bed.box_lengths[ax])
+    dist = np.linalg.norm(d, axis=2)
+    np.fill_diagonal(dist, np.inf)
+    overlap = r[:, None] + r[None, :] - dist
+    return float(np.max(overlap / (2 * np.minimum(r[:, None], r[None, :]))))
+
+
+def expected_counts(scene, n):
+    d, f = psd.number_fractions(scene.powder.components[0].size_distribution)
+    return dict(zip(np.round(d * 1e6).astype(int), psd.largest_remainder(n, f)))
+
+
+@pytest.fixture(scope="module")
+def settled(tmp_path_factory):
+    from yadelib.deposition import Deposition
+
+    out = tmp_path_factory.mktemp("small")
+    scene = load_scene(SMALL)
+    run = Deposition(scene, str(out), progress=False)
+    bed = run.run()
+    unwrapped = run.ys.sphere_arrays()[0]
+    return scene, bed, str(out), unwrapped
+
+
+def test_small_scene_settles_with_every_particle(settled):
+    scene, bed, out, _ = settled
+    assert bed.status == "settled"
+    assert bed.n == scene.insertion.target_value == 150
+    assert bed.history["ke_star"][-1] < scene.stopping.ke_threshold
+    assert bed.history["n_inserted"][-1] == 150
+    assert max_overlap_fraction(bed) < scene.checks.max_overlap_fraction
+    assert np.all(bed.positions[:, 2] - bed.radii > -scene.checks.max_overlap_fraction * bed.diameters)
+    assert len(np.unique(bed.particle_ids)) == 150
+
+
+def test_bed_height_is_that_of_a_random_packing(settled):
+    scene, bed, _, _ = settled
+    area = scene.box.length_x * scene.box.length_y
+    solid_height = bed.volumes.sum() / area
+    # a random packing of spheres has 0.5 < phi < 0.66; its top lies within a diameter above
+    assert solid_height / 0.66 < bed.top < solid_height / 0.5 + bed.diameters.max()
+
+
+def test_insertion_honours_the_size_distribution(settled):
+    scene, bed, _, _ = settled
+    sizes, counts = np.unique(np.round(bed.diameters * 1e6).astype(int), return_counts=True)
+    assert dict(zip(sizes, counts)) == expected_counts(scene, 150)
+
+
+def test_particles_that_cross_the_periodic_sides_come_back(settled):
+    scene, bed, _, unwrapped = settled
+    L = np.array([scene.box.length_x, scene.box.length_y])
+    crossed = np.any((unwrapped[:, :2] < 0) | (unwrapped[:, :2] >= L), axis=1)
+    assert crossed.sum() > 0  # the test means something only if some did cross
+    assert np.all((bed.positions[:, :2] >= 0) & (bed.positions[:, :2] < L))
+    assert bed.n == 150
+
+
+def test_contact_list_is_consistent_with_the_geometry(settled):
+    _, bed, _, _ = settled
+    pairs = bed.contact_pairs
+    assert len(pairs) > bed.n  # a settled bed is connected: Z > 2
+    assert np.any(pairs[:, 1] == FLOOR)
+    assert np.all(bed.contact_overlaps > 0)
+    assert np.all(bed.contact_normal_forces >= 0)
+    sphere = pairs[:, 1] >= 0
+    i, j = pairs[sphere, 0], pairs[sphere, 1]
+    d = bed.positions[i] - bed.positions[j]
+    for ax in (0, 1):
+        d[:, ax] -= bed.box_lengths[ax] * np.round(d[:, ax] / bed.box_lengths[ax])
+    geometric = bed.radii[i] + bed.radii[j] - np.linalg.norm(d, axis=1)
+    # YADE's overlap is from the last geometry update, one position update before the read-out:
+    # they differ by about v dt (< 0.1 nm in a settled bed), against overlaps of ~10 nm
+    np.testing.assert_allclose(bed.contact_overlaps[sphere], geometric, rtol=0, atol=1e-10)
+
+
+def test_saved_bed_loads_where_yade_cannot_be_imported(settled):
+    _, bed, out, _ = settled
+    code = (
+        "import sys, builtins\n"
+        "real_import = builtins.__import__\n"
+        "def guard(name, *a, **k):\n"
+        "    if name == 'yade' or name.startswith('yade.'):\n"
+        "        raise ImportError('yade is blocked in this test')\n"
+        "    return real_import(name, *a, **k)\n"
+        "builtins.__import__ = guard\n"
+        f"sys.path.insert(0, {ROOT!r})\n"
+        "from yadelib.bed import Bed\n"
+        f"bed = Bed.load({os.path.join(out, 'bed.npz')!r})\n"
+        "print(bed.n, bed.status, len(bed.contact_pairs), bed.provenance['steps'])\n"
+        "assert 'yade' not in sys.modules\n"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    n, status, contacts, steps = res.stdout.split()
+    assert (int(n), status, int(contacts), int(steps)) == (bed.n, "settled", len(bed.contact_pairs), bed.provenance["steps"])
+    summary = json.load(open(os.path.join(out, "bed.json")))
+    assert summary["n_particles"] == 150 and summary["status"] == "settled"
+
+
+def test_provenance_records_the_run(settled):
+    scene, bed, _, _ = settled
+    p = bed.provenance
+    for key in ("yade_version", "numpy_version", "seed", "git_commit", "dt_s", "steps", "simulated_time_s", "wall_time_s"):
+        assert key in p
+    assert p["seed"] == scene.seed and p["steps"] > 0 and p["simulated_time_s"] > 0
+    assert bed.scene["name"] == "small"
+
+
+def test_walled_box_keeps_every_particle_inside(tmp_path):
+    from yadelib.deposition import deposit
+
+    scene = load_scene(SMALL).with_overrides({"box.kind": "walled", "box.length_x": 300e-6, "box.length_y": 300e-6})
+    bed = deposit(scene, str(tmp_path), progress=False)
+    assert bed.status == "settled" and bed.n == 150
+    tol = scene.checks.max_overlap_fraction * bed.diameters
+    for ax, length in ((0, 300e-6), (1, 300e-6)):
+        assert np.all(bed.positions[:, ax] - bed.radii > -tol)
+        assert np.all(bed.positions[:, ax] + bed.radii < length + tol)
+    assert set(np.unique(bed.contact_pairs[:, 1][bed.contact_pairs[:, 1] < 0])) >= {FLOOR}
+    assert not bed.periodic.any()
+
+
+def test_a_run_that_cannot_settle_ends_not_settled_with_its_data(tmp_path):
+    from yadelib.deposition import deposit
+
+    scene = load_scene(SMALL).with_overrides({"stopping.max_time": 0.01})
+    bed = deposit(scene, str(tmp_path), progress=False)
+    assert bed.status == "not settled"
+    assert "max_time" in bed.provenance["status_message"]
+    saved = Bed.load(os.path.join(tmp_path, "bed.npz"))
+    assert saved.status == "not settled" and saved.n == bed.n > 0
+
+
+def test_bed_growing_into_the_insertion_volume_is_refused_before_running():
+    scene = load_scene(SMALL)
+    from yadelib.deposition import check_scene_runnable
+
+    with pytest.raises(ConfigError, match=r"insertion\.z_bottom.*above the bed"):
+        check_scene_runnable(scene.with_overrides({"insertion.target_value": 600}))
+
+
+def test_random_placement_never_overlaps_and_defers_what_does_not_fit():
+    rng = np.random.default_rng(5)
+    radii = rng.choice([17.5e-6, 25e-6, 32.5e-6], 400)
+    low, high = np.array([0.0, 0.0, 0.0]), np.array([200e-6, 200e-6, 200e-6])
+    pos, placed, deferred = place_group(radii, low, high, rng, (200e-6, 200e-6), max_attempts=50)
+    assert len(placed) + len(deferred) == 400 and len(deferred) > 0  # too dense: split, not overlapped
+    r = radii[placed]
+    d = pos[:, None, :] - pos[None, :, :]
+    d[..., :2] -= 200e-6 * np.round(d[..., :2] / 200e-6)
+    dist = np.linalg.norm(d, axis=2) + np.eye(len(r)) * 1.0
+    assert np.all(dist >= r[:, None] + r[None, :] - 1e-15)
+    assert np.all(pos[:, 2] - r >= 0) and np.all(pos[:, 2] + r <= 200e-6)
+
+
+def test_yade_batch_gives_one_result_per_row_and_keeps_going_past_a_bad_row(tmp_path):
+    out = tmp_path / "out"
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    table = tmp_path / "tiny.table"
+    table.write_text(
+        "description  scene       out        materials__PA12_soft__friction  seed\n"
+        f"good_a       '{SMALL}'   '{out}'    0.3                             4\n"
+        f"bad_b        =           =          -1.0                            4\n"
+    )
+    cmd = ["yade-batch", "-j2", "--job-threads", "1", "--log", str(logs / "@.log"), str(table),
+           os.path.join(ROOT, "experiments", "batch.py")]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert res.returncode == 0, res.stdout + res.stderr
+    rows = [p for p in out.iterdir() if p.is_dir()]
+    assert len(rows) == 1
+    bed = Bed.load(rows[0] / "bed.npz")
+    assert bed.status == "settled" and bed.scene["materials"]["PA12_soft"]["friction"] == 0.3
+    err = json.loads((out / "bad_b.error.json").read_text())
+    assert "materials.PA12_soft.friction" in err["error"]
+    # a rerun skips the finished row
+    mtime = os.path.getmtime(rows[0] / "bed.npz")
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert os.path.getmtime(rows[0] / "bed.npz") == mtime
+    assert "done already" in (logs / "good_a.log").read_text()
