@@ -15,7 +15,9 @@ Pair values come from ``contact.pair_restitution`` / ``pair_friction`` through M
 ``NewtonIntegrator(damping=0)``: YADE's default numerical damping (0.2) is not physics.
 
 The floor (and the side walls of a walled box) are thin fixed ``Box`` bodies; in a periodic
-cell the floor spans three periods in x and y (``allowBiggerThanPeriod``).  Boxes get a
+cell the floor spans 2 x FLOOR_PERIODS periods in x and y (``allowBiggerThanPeriod``): YADE does
+not wrap positions and ``Ig2_Box_Sphere_ScGeom`` ignores periodic images, so a floor three
+periods wide let a small sphere that had drifted more than one period sideways fall through.  Boxes get a
 mass of 1 kg so that the viscoelastic law's reduced mass against them is the sphere's mass.
 The collider sorts along z (``sortAxis=2``): its full (re)initialisation walks the sort axis
 from each body's lower to its upper bound, and along x a floor wider than the period wraps
@@ -55,6 +57,7 @@ from yade.wrapper import (  # noqa: E402
 
 O = Omega()
 WALL_MASS = 1.0  # kg, see module docstring
+FLOOR_PERIODS = 1000  # half-width of the periodic floor in box lengths (see _add_walls)
 
 
 class YadeScene:
@@ -159,7 +162,9 @@ class YadeScene:
         t = max(diameter_bounds(c.size_distribution)[1] for c in self.scene.powder.components)
         mat = self.material_ids[box.wall_material]
         if box.kind == "periodic":
-            walls = {FLOOR: ((Lx / 2, Ly / 2, -t / 2), (1.5 * Lx, 1.5 * Ly, t / 2))}
+            # YADE keeps unwrapped positions and the box-sphere geometry ignores periodic images,
+            # so the floor must reach wherever a sphere may drift: FLOOR_PERIODS periods each way
+            walls = {FLOOR: ((Lx / 2, Ly / 2, -t / 2), (FLOOR_PERIODS * Lx, FLOOR_PERIODS * Ly, t / 2))}
         else:
             walls = {
                 FLOOR: ((Lx / 2, Ly / 2, -t / 2), (Lx / 2 + t, Ly / 2 + t, t / 2)),
