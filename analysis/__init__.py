@@ -1,0 +1,22 @@
+"""analysis: packing parameters of a bed of spheres (seed section 3.2.3), engine-free.
+
+Pure numpy / scipy / matplotlib: measures any :class:`yadelib.bed.Bed` (YADE's, LAMMPS',
+levelled or not) and never imports YADE, directly or indirectly.  Importing this package
+imports nothing heavy; import the modules you need::
+
+    from yadelib.bed import Bed
+    from analysis.measure import measure
+    numbers = measure(Bed.load("results/reference/bed.npz"))
+    numbers["packing_fraction"], numbers["coordination_number_mean"]
+
+Modules are named by the quantity they measure:
+
+- ``geometry``: exact volume of spheres inside slabs and boxes (periodic images);
+- ``packing``: the bulk window, packing fraction, porosity;
+- ``profiles``: packing fraction profile phi(z) in thin slabs;
+- ``coordination``: coordination number (geometry or contact list), rattlers, wall contacts;
+- ``pair_correlation``: g(r) and, for poly-disperse beds, g(xi), xi = r / (R_i + R_j);
+- ``size_distribution``: the requested PSD against the bed's, number and volume basis;
+- ``measure``: ``measure(bed) -> dict``, the single place that computes the numbers of a bed;
+- ``plots`` (matplotlib, Agg), ``report`` (one self-contained HTML file), ``vtk`` (ParaView).
+"""
