@@ -119,3 +119,174 @@ def side_view(ax, bed, color=None, axis="y", depth=None, cmap="viridis", clim=No
     if vals is not None and colorbar:
         ax.figure.colorbar(coll, ax=ax, shrink=0.8, label=label)
     return coll
+
+
+# ----------------------------------------------------------------------------- quantities
+
+def _items(items, labels):
+    """(list of items, list of labels) from one item or a list."""
+    if not isinstance(items, (list, tuple)):
+        items = [items]
+    items = list(items)
+    if labels is None:
+        labels = [getattr(getattr(it, "bed", it), "engine", None) or f"bed {k + 1}" for k, it in enumerate(items)]
+        if len(items) == 1:
+            labels = [None]
+    elif isinstance(labels, str):
+        labels = [labels]
+    if len(labels) != len(items):
+        raise ValueError(f"labels: {len(labels)} given for {len(items)} items")
+    return items, list(labels)
+
+
+def _is_bed(item):
+    return hasattr(item, "positions") and hasattr(item, "radii") and hasattr(item, "box_low")
+
+
+def _analysis_part(item, name, make):
+    """The computed object ``name`` of a BedAnalysis, the item itself if already computed,
+    or ``make(bed)`` for a bed."""
+    if hasattr(item, "numbers") and hasattr(item, name):
+        return getattr(item, name)
+    if _is_bed(item):
+        return make(item)
+    return item
+
+
+def plot_packing_profile(ax, items, labels=None, show_window=True):
+    """phi(z) against z / d_mean, one line per item (Bed, PackingProfile or BedAnalysis);
+    the bulk window of a BedAnalysis is shaded."""
+    from .profiles import PackingProfile
+
+    items, labels = _items(items, labels)
+    lines = []
+    for k, (item, label) in enumerate(zip(items, labels)):
+        prof = _analysis_part(item, "profile", lambda b: PackingProfile().compute(b))
+        d = prof.mean_diameter
+        (line,) = ax.plot(prof.packing_fraction, prof.z / d, label=label, lw=1)
+        lines.append(line)
+        window = getattr(item, "window", None) if hasattr(item, "numbers") else None
+        if show_window and window is not None:
+            ax.axhspan(window.low[2] / d, window.high[2] / d, color=line.get_color(), alpha=0.08, lw=0)
+    ax.set_xlabel("packing fraction \u03c6(z) [-]")
+    ax.set_ylabel("z / d_mean [-]")
+    ax.set_xlim(0, None)
+    if any(labels):
+        ax.legend(fontsize="small")
+    return lines
+
+
+def plot_coordination_histogram(ax, items, labels=None):
+    """P(Z) of the bulk particles (geometry), bars side by side per item (Bed,
+    CoordinationNumber or BedAnalysis)."""
+    from .coordination import CoordinationNumber
+
+    items, labels = _items(items, labels)
+    width = 0.8 / len(items)
+    bars = []
+    for k, (item, label) in enumerate(zip(items, labels)):
+        coord = _analysis_part(item, "coordination", lambda b: CoordinationNumber().compute(b))
+        dist = coord.distribution
+        zs = np.arange(len(dist))
+        text = f"{label + ': ' if label else ''}<Z> = {coord.mean:.2f}"
+        bars.append(ax.bar(zs - 0.4 + width * (k + 0.5), dist, width=width, label=text))
+    ax.set_xlabel("coordination number Z [-]")
+    ax.set_ylabel("fraction of bulk particles [-]")
+    ax.legend(fontsize="small")
+    return bars
+
+
+def plot_pair_correlation(ax, items, labels=None, variable="r"):
+    """g(r) against r / d_mean (``variable="r"``) or g(xi) against xi = r / (R_i + R_j)
+    (``"xi"``), one line per item (Bed, PairCorrelation or BedAnalysis)."""
+    from .pair_correlation import PairCorrelation
+
+    if variable not in ("r", "xi"):
+        raise ValueError(f"plot_pair_correlation variable={variable!r}: must be 'r' or 'xi'")
+    items, labels = _items(items, labels)
+    lines = []
+    for item, label in zip(items, labels):
+        pc = _analysis_part(item, "pair_correlation", lambda b: PairCorrelation().compute(b))
+        x, g = (pc.r_over_d, pc.g) if variable == "r" else (pc.xi, pc.g_xi)
+        (line,) = ax.plot(x, g, label=label, lw=1)
+        lines.append(line)
+    ax.axhline(1.0, color="0.6", lw=0.5)
+    ax.set_xlabel("r / d_mean [-]" if variable == "r" else "\u03be = r / (R_i + R_j) [-]")
+    ax.set_ylabel("g(r) [-]" if variable == "r" else "g(\u03be) [-]")
+    if any(labels):
+        ax.legend(fontsize="small")
+    return lines
+
+
+def plot_size_distribution(ax, items, labels=None, basis="number", requested=True, unit=None):
+    """Cumulative size distribution F(d) on ``basis`` of each item (Bed,
+    ParticleSizeDistribution or BedAnalysis) and, dashed, the requested PSD of each distinct
+    scene among the beds."""
+    from .size_distribution import ParticleSizeDistribution, bed_distribution, requested_distribution
+
+    items, labels = _items(items, labels)
+    psds, scenes = [], []
+    for item in items:
+        if isinstance(item, ParticleSizeDistribution):
+            psds.append(item)
+            continue
+        bed = item.bed if hasattr(item, "numbers") else item
+        psds.append(bed_distribution(bed))
+        if bed.scene and bed.scene not in scenes:
+            scenes.append(bed.scene)
+    d_all = np.concatenate([p.diameters for p in psds])
+    factor, name = unit if unit is not None else length_unit(float(d_all.max()))
+    reqs = [requested_distribution(scene) for scene in scenes] if requested else []
+    d_all = np.concatenate([d_all] + [q.diameters for q in reqs])
+    span = (float(d_all.min()), float(d_all.max()))
+    pad = 0.05 * (span[1] - span[0]) if span[1] > span[0] else 0.05 * span[0]
+
+    def steps(p):  # the cumulative step curve from F = 0 below the smallest size to 1 above the largest
+        x = np.concatenate([[span[0] - pad], p.diameters, [span[1] + pad]]) * factor
+        y = np.concatenate([[0.0], np.cumsum(p.fractions(basis)), [1.0]])
+        return x, y
+
+    lines = []
+    for p, label in zip(psds, labels):
+        (line,) = ax.step(*steps(p), where="post", label=label, lw=1.2)
+        lines.append(line)
+    for k, (scene, req) in enumerate(zip(scenes, reqs)):
+        text = "requested" + (f" ({scene.get('name', k + 1)})" if len(scenes) > 1 else "")
+        (line,) = ax.step(*steps(req), where="post", ls="--", color="k", lw=0.8, label=text)
+        lines.append(line)
+    ax.set_xlim((span[0] - pad) * factor, (span[1] + pad) * factor)
+    ax.set_xlabel(f"diameter d [{name}]")
+    ax.set_ylabel(f"cumulative fraction, {basis} basis [-]")
+    ax.set_ylim(0, 1.02)
+    if any(line.get_label() and not line.get_label().startswith("_") for line in lines):
+        ax.legend(fontsize="small")
+    return lines
+
+
+def plot_kinetic_energy(ax, items, labels=None, show_inserted=True):
+    """KE* against time from ``bed.history`` ("time", "ke_star"; "n_inserted" on a second
+    axis when present), one line per item (Bed or BedAnalysis).  Beds without a history are
+    skipped (said in the legend)."""
+    items, labels = _items(items, labels)
+    lines, twin = [], None
+    for item, label in zip(items, labels):
+        bed = item.bed if hasattr(item, "numbers") else item
+        h = bed.history or {}
+        if "time" not in h or "ke_star" not in h or len(h["time"]) == 0:
+            ax.plot([], [], label=f"{label or 'bed'}: no KE* history")
+            continue
+        t, ke = np.asarray(h["time"], float), np.asarray(h["ke_star"], float)
+        (line,) = ax.semilogy(t, np.where(ke > 0, ke, np.nan), label=label, lw=1)
+        lines.append(line)
+        if show_inserted and "n_inserted" in h and len(h["n_inserted"]) == len(t):
+            twin = twin or ax.twinx()
+            twin.step(t, np.asarray(h["n_inserted"], float), where="post", color=line.get_color(), ls=":", lw=0.8)
+            twin.set_ylabel("particles inserted (dotted) [-]")
+        threshold = (bed.scene.get("stopping", {}) or {}).get("ke_threshold") if bed.scene else None
+        if threshold:
+            ax.axhline(threshold, color=line.get_color(), ls="--", lw=0.5)
+    ax.set_xlabel("time t [s]")
+    ax.set_ylabel("KE* [-]")
+    if any(labels) or not lines:
+        ax.legend(fontsize="small")
+    return lines

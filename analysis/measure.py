@@ -1,0 +1,157 @@
+"""The numbers of a bed, computed in one place: ``measure(bed) -> dict``.
+
+Everything that reports "the packing parameters of a bed" (the report, benchmarks, the
+YADE-LAMMPS comparison, parameter studies) calls :func:`measure` (or :func:`analyse` for the
+computed objects as well), so that every number is defined once:
+
+- the bulk window (``analysis.packing.bulk_window``, margins of ``margin`` [m], default
+  3 mean diameters, from the floor, side walls and top surface);
+- packing fraction and porosity in it (exact sphere-window volumes);
+- coordination number from geometry (``gap`` [m] tolerance) and, when the bed has a contact
+  list, from it; rattlers (Z + W < 2) and wall contacts apart; particles with centres in the
+  window only;
+- g(r) (r_max = 3 mean diameters) first peak in mean diameters, g(xi) first peak;
+- the size distribution against the scene's.
+
+``QUANTITIES`` gives the unit and meaning of each key (the report's table).  Values are
+plain Python numbers, strings or lists (JSON-ready).  A quantity that cannot be measured on
+a bed (no contact list, no scene) is absent, not NaN; one that is measured but undefined
+(e.g. no peak) is NaN.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .coordination import CoordinationNumber
+from .packing import DEFAULT_MARGIN_DIAMETERS, PackingFraction, bulk_window, mean_diameter, top_surface_height
+from .pair_correlation import PairCorrelation
+from .profiles import PackingProfile
+from .size_distribution import bed_distribution, compare, requested_distribution
+
+# key -> (unit, description)
+QUANTITIES = {
+    "engine": ("", "engine that made the bed"),
+    "status": ("", "run status"),
+    "n_particles": ("-", "particles in the bed"),
+    "mean_diameter": ("m", "number-mean diameter"),
+    "bed_height": ("m", "top surface height (mean of the height map of sphere tops)"),
+    "bed_top": ("m", "highest sphere point"),
+    "window_z_low": ("m", "bulk window bottom"),
+    "window_z_high": ("m", "bulk window top"),
+    "window_volume": ("m^3", "bulk window volume"),
+    "margin": ("m", "bulk window margin from floor, walls, surface"),
+    "n_bulk": ("-", "particles with centres in the bulk window"),
+    "packing_fraction": ("-", "bulk packing fraction phi (exact sphere volumes in the window)"),
+    "porosity": ("-", "bulk porosity 1 - phi"),
+    "packing_fraction_profile_mean": ("-", "mean of phi(z) over the window's z range (whole cross-section)"),
+    "coordination_number_mean": ("-", "mean coordination number, geometry (particle contacts)"),
+    "coordination_number_std": ("-", "standard deviation of Z, geometry"),
+    "coordination_number_mean_without_rattlers": ("-", "mean Z of non-rattlers, geometry"),
+    "rattler_fraction": ("-", "fraction of bulk particles with < 2 contacts, geometry"),
+    "wall_contacts_per_particle": ("-", "mean wall contacts of bulk particles, geometry"),
+    "floor_contacts": ("-", "particles touching the floor, geometry (whole bed)"),
+    "coordination_distribution": ("-", "P(Z = 0, 1, 2, ...), geometry"),
+    "contact_gap": ("m", "gap tolerance of the geometric contacts"),
+    "coordination_number_mean_contacts": ("-", "mean coordination number from the contact list"),
+    "coordination_number_mean_without_rattlers_contacts": ("-", "mean Z of non-rattlers, contact list"),
+    "rattler_fraction_contacts": ("-", "rattler fraction, contact list"),
+    "floor_contacts_contacts": ("-", "floor contacts in the contact list (whole bed)"),
+    "g_first_peak_position": ("d_mean", "first peak of g(r), in mean diameters"),
+    "g_first_peak_height": ("-", "first peak height of g(r) (depends on the bin width)"),
+    "g_bin_width": ("d_mean", "bin width of g(r)"),
+    "g_xi_first_peak_position": ("-", "first peak of g(xi), xi = r / (R_i + R_j)"),
+    "g_xi_first_peak_height": ("-", "first peak height of g(xi)"),
+    "psd_ks_number": ("-", "KS distance bed vs requested PSD, number basis"),
+    "psd_ks_volume": ("-", "KS distance bed vs requested PSD, volume basis"),
+}
+for _tag in ("bed", "requested"):
+    for _basis in ("number", "volume"):
+        for _q in (10, 50, 90):
+            QUANTITIES[f"d{_q}_{_basis}_{_tag}"] = ("m", f"d{_q}, {_basis} basis, {_tag}")
+    QUANTITIES[f"mean_diameter_{_tag}"] = ("m", f"number-mean diameter, {_tag}")
+    QUANTITIES[f"sauter_diameter_{_tag}"] = ("m", f"Sauter diameter d32, {_tag}")
+
+
+@dataclass
+class BedAnalysis:
+    """The computed objects of one bed and its numbers (see :func:`analyse`)."""
+
+    bed: object
+    numbers: dict
+    window: object
+    packing: PackingFraction
+    profile: PackingProfile
+    coordination: CoordinationNumber
+    pair_correlation: PairCorrelation
+    coordination_contacts: CoordinationNumber = None
+    psd_bed: object = None
+    psd_requested: object = None
+    extra: dict = field(default_factory=dict)
+
+
+def _f(x):
+    x = float(x)
+    return x if math.isfinite(x) else float("nan")
+
+
+def analyse(bed, margin=None, gap=0.0, r_max=None, bins=150, dz=None, surface_height=None) -> BedAnalysis:
+    """Compute everything about ``bed``; ``.numbers`` is :func:`measure`'s dict.
+
+    margin [m] of the bulk window (default 3 mean diameters); gap [m] tolerance of the
+    geometric contacts; r_max [m], bins of g(r) (default 3 mean diameters, 150 bins); dz [m]
+    slab thickness of phi(z) (default mean diameter / 20); surface_height [m] (default from
+    the height map)."""
+    d_mean = mean_diameter(bed)
+    margin = DEFAULT_MARGIN_DIAMETERS * d_mean if margin is None else margin
+    surface = top_surface_height(bed) if surface_height is None else surface_height
+    window = bulk_window(bed, margin=margin, surface_height=surface)
+    packing = PackingFraction(window).compute(bed)
+    profile = PackingProfile(dz=dz).compute(bed)
+    coord = CoordinationNumber("geometry", gap=gap, window=window).compute(bed)
+    r_max = min(3.0 * d_mean if r_max is None else r_max, 0.5 * float(np.min(np.where(bed.periodic[:2], bed.box_lengths[:2], np.inf))))
+    pc = PairCorrelation(r_max=r_max, bins=bins, window=window).compute(bed)
+    numbers = {
+        "engine": bed.engine, "status": bed.status, "n_particles": int(bed.n), "mean_diameter": d_mean,
+        "bed_height": surface, "bed_top": bed.top, "window_z_low": window.low[2], "window_z_high": window.high[2],
+        "window_volume": window.volume, "margin": float(margin), "n_bulk": packing.n_centres,
+        "packing_fraction": packing.packing_fraction, "porosity": packing.porosity,
+    }
+    inside = (profile.z >= window.low[2]) & (profile.z <= window.high[2])
+    numbers["packing_fraction_profile_mean"] = float(np.mean(profile.packing_fraction[inside])) if np.any(inside) else float("nan")
+    numbers.update({
+        "coordination_number_mean": coord.mean, "coordination_number_std": coord.std,
+        "coordination_number_mean_without_rattlers": coord.mean_without_rattlers,
+        "rattler_fraction": coord.rattler_fraction, "wall_contacts_per_particle": coord.mean_wall_contacts,
+        "floor_contacts": int(np.count_nonzero(coord.floor_contacts)),
+        "coordination_distribution": coord.distribution.tolist(), "contact_gap": float(gap),
+    })
+    coord_contacts = None
+    if len(bed.contact_pairs):
+        coord_contacts = CoordinationNumber("contacts", window=window).compute(bed)
+        numbers.update({
+            "coordination_number_mean_contacts": coord_contacts.mean,
+            "coordination_number_mean_without_rattlers_contacts": coord_contacts.mean_without_rattlers,
+            "rattler_fraction_contacts": coord_contacts.rattler_fraction,
+            "floor_contacts_contacts": int(coord_contacts.wall_contact_counts["floor"]),
+        })
+    pos, height = pc.first_peak()
+    xi_pos, xi_height = pc.first_peak_xi()
+    numbers.update({"g_first_peak_position": pos, "g_first_peak_height": height,
+                    "g_bin_width": float(pc.r_edges[1] / d_mean),
+                    "g_xi_first_peak_position": xi_pos, "g_xi_first_peak_height": xi_height})
+    psd_bed = bed_distribution(bed)
+    psd_req = requested_distribution(bed.scene) if bed.scene else None
+    for key, value in compare(bed).items():
+        numbers[key] = value
+    numbers = {k: (_f(v) if isinstance(v, (float, np.floating)) else v) for k, v in numbers.items()}
+    return BedAnalysis(bed=bed, numbers=numbers, window=window, packing=packing, profile=profile,
+                       coordination=coord, pair_correlation=pc, coordination_contacts=coord_contacts,
+                       psd_bed=psd_bed, psd_requested=psd_req)
+
+
+def measure(bed, **options) -> dict:
+    """The numbers of ``bed`` (module docstring); options as :func:`analyse`."""
+    return analyse(bed, **options).numbers
