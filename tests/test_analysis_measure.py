@@ -1,0 +1,69 @@
+"""measure(bed): the numbers of a bed in one place (analysis.measure), on lattices with
+known answers and on a poly-disperse bed with a scene, a contact list and a history."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from analysis.measure import QUANTITIES, analyse, measure
+from analysis.synthetic import FCC_PACKING_FRACTION, fcc_bed, ideal_gas_bed, simple_cubic_bed
+from yadelib import psd
+from yadelib.bed import FLOOR, bed_from_scene_box
+
+
+def test_measure_fcc_lattice():
+    bed = fcc_bed((5, 5, 12))
+    m = measure(bed, gap=1e-9)
+    d = 1 / math.sqrt(2)
+    assert m["n_particles"] == bed.n and m["mean_diameter"] == pytest.approx(d)
+    assert m["bed_height"] == pytest.approx(bed.top, abs=0.2 * d)  # mean of the height map of sphere tops
+    assert m["window_z_low"] == pytest.approx(3 * d) and m["window_z_high"] == pytest.approx(m["bed_height"] - 3 * d)
+    # the window is not a whole number of lattice periods tall: phi within 0.5/11 periods
+    assert m["packing_fraction"] == pytest.approx(FCC_PACKING_FRACTION, abs=1e-3)
+    assert m["porosity"] == pytest.approx(1 - m["packing_fraction"], abs=1e-15)
+    assert m["packing_fraction_profile_mean"] == pytest.approx(m["packing_fraction"], abs=2e-3)
+    assert m["coordination_number_mean"] == 12 and m["rattler_fraction"] == 0
+    assert m["coordination_distribution"][12] == 1.0
+    assert m["floor_contacts"] == 50  # the bottom layer: 2 spheres per cell of the 5 x 5
+    assert abs(m["g_first_peak_position"] - 1) <= m["g_bin_width"]
+    assert m["g_first_peak_height"] > 10
+    assert "coordination_number_mean_contacts" not in m  # no contact list: absent, not NaN
+    assert "psd_ks_number" not in m  # no scene
+    assert set(m) <= set(QUANTITIES)
+    json.dumps(m)
+
+
+def test_measure_bed_with_scene_contacts_and_history(reference_scene):
+    rng = np.random.default_rng(4)
+    diameters, _ = psd.powder_particles(reference_scene.powder, 3000, rng)
+    base = ideal_gas_bed(3000, (500e-6, 500e-6, 600e-6), rng=rng, radii=diameters / 2)
+    bed = bed_from_scene_box(reference_scene, base.positions, base.radii)
+    # a contact list: the geometric contacts plus the floor contacts, as an engine would give
+    from analysis.coordination import geometric_contacts, geometric_wall_contacts
+
+    pairs, ov = geometric_contacts(bed)
+    wi, wc, wov = geometric_wall_contacts(bed)
+    bed = bed.replace(contact_pairs=np.concatenate([pairs, np.column_stack([wi, wc])]),
+                      contact_overlaps=np.concatenate([ov, wov]), contact_normal_forces=np.ones(len(ov) + len(wov)),
+                      history={"time": [0.0, 0.01], "ke_star": [1.0, 1e-5], "n_inserted": [200, 3000]})
+    a = analyse(bed)
+    m = a.numbers
+    assert m["coordination_number_mean_contacts"] == pytest.approx(m["coordination_number_mean"])
+    assert m["rattler_fraction_contacts"] == pytest.approx(m["rattler_fraction"])
+    assert m["floor_contacts_contacts"] == np.count_nonzero(wc == FLOOR) == m["floor_contacts"]
+    # an ideal gas of the reference PSD: g(xi) flat at 1 near contact (no structure), PSD as sampled
+    assert 0.0 <= m["psd_ks_number"] <= 7 / 3000 + 1e-12  # stratified: < 1 particle per class off
+    assert m["d50_number_requested"] == pytest.approx(50e-6)
+    assert np.nanmax(np.abs(a.pair_correlation.g_xi[a.pair_correlation.xi > 0.5] - 1)) < 0.25
+    assert set(m) <= set(QUANTITIES)
+
+
+def test_measure_options_change_the_window():
+    bed = simple_cubic_bed((4, 4, 14), spacing=1e-4)
+    m1 = measure(bed, gap=1e-12)
+    m2 = measure(bed, gap=1e-12, margin=2e-4)
+    assert m2["window_z_low"] == pytest.approx(2e-4) and m2["n_bulk"] > m1["n_bulk"]
+    assert m1["coordination_number_mean"] == m2["coordination_number_mean"] == 6
+    with pytest.raises(ValueError, match="margin"):
+        measure(bed, margin=-1.0)
