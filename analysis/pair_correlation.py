@@ -92,15 +92,30 @@ def peaks(x, g, prominence=0.1):
     return pos, y[idx]
 
 
-def first_peak(x, g, prominence=0.1):
-    """(position, height) of the first peak of g(x) above 1 (the contact peak of a bed);
-    (nan, nan) if there is none."""
-    pos, h = peaks(x, g, prominence)
-    above = np.flatnonzero(h > 1.0)
-    if len(above) == 0:
+def first_peak(x, g, x_max=1.5, min_height=1.1):
+    """(position, height) of the first peak of g(x): the highest value of g at x <= x_max
+    (the first coordination shell, in mean diameters or in xi), its position refined by a
+    parabola through the three bins around it.  (nan, nan) if g never exceeds
+    ``min_height`` there (no structure, e.g. an ideal gas).
+
+    Pitfall: in a bed of a few discrete sizes g(r) near contact is a comb of sharp peaks at
+    r = R_i + R_j; its highest tooth is the "first peak" in r, while g(xi) has one clean
+    contact peak at xi = 1 (compare the two)."""
+    x = np.asarray(x, float)
+    y = np.nan_to_num(np.asarray(g, float))
+    idx = np.flatnonzero(x <= x_max)
+    if len(idx) == 0:
         return float("nan"), float("nan")
-    k = above[0]
-    return float(pos[k]), float(h[k])
+    i = int(idx[np.argmax(y[idx])])
+    if not y[i] > min_height:
+        return float("nan"), float("nan")
+    pos = x[i]
+    if 0 < i < len(y) - 1:
+        y0, y1, y2 = y[i - 1], y[i], y[i + 1]
+        denom = y0 - 2 * y1 + y2
+        if denom < 0:
+            pos = x[i] + 0.5 * (y0 - y2) / denom * (x[i + 1] - x[i])
+    return float(pos), float(y[i])
 
 
 class PairCorrelation(Compute):
@@ -243,10 +258,10 @@ class PairCorrelation(Compute):
     window = result("window", "the BulkWindow of the references")
     region = result("region", "(z_lo, z_hi) of the slab [m]")
 
-    def first_peak(self, prominence=0.1):
-        """(position in mean diameters, height) of the first peak of g(r)."""
-        return first_peak(self.r_over_d, self.g, prominence)
+    def first_peak(self, x_max=1.5):
+        """(position in mean diameters, height) of the first peak of g(r) (:func:`first_peak`)."""
+        return first_peak(self.r_over_d, self.g, x_max)
 
-    def first_peak_xi(self, prominence=0.1):
-        """(position in xi, height) of the first peak of g(xi)."""
-        return first_peak(self.xi, self.g_xi, prominence)
+    def first_peak_xi(self, x_max=1.5):
+        """(position in xi, height) of the first peak of g(xi) (:func:`first_peak`)."""
+        return first_peak(self.xi, self.g_xi, x_max)

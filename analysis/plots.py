@@ -221,22 +221,25 @@ def plot_pair_correlation(ax, items, labels=None, variable="r"):
 def plot_size_distribution(ax, items, labels=None, basis="number", requested=True, unit=None):
     """Cumulative size distribution F(d) on ``basis`` of each item (Bed,
     ParticleSizeDistribution or BedAnalysis) and, dashed, the requested PSD of each distinct
-    scene among the beds."""
+    requested distribution among the beds' scenes."""
     from .size_distribution import ParticleSizeDistribution, bed_distribution, requested_distribution
 
     items, labels = _items(items, labels)
-    psds, scenes = [], []
+    psds, scenes, reqs = [], [], []
     for item in items:
         if isinstance(item, ParticleSizeDistribution):
             psds.append(item)
             continue
         bed = item.bed if hasattr(item, "numbers") else item
         psds.append(bed_distribution(bed))
-        if bed.scene and bed.scene not in scenes:
-            scenes.append(bed.scene)
+        if requested and bed.scene:
+            req = requested_distribution(bed.scene)
+            if not any(np.array_equal(req.diameters, q.diameters) and np.array_equal(req.number_fractions, q.number_fractions)
+                       for q in reqs):
+                scenes.append(bed.scene)
+                reqs.append(req)
     d_all = np.concatenate([p.diameters for p in psds])
     factor, name = unit if unit is not None else length_unit(float(d_all.max()))
-    reqs = [requested_distribution(scene) for scene in scenes] if requested else []
     d_all = np.concatenate([d_all] + [q.diameters for q in reqs])
     span = (float(d_all.min()), float(d_all.max()))
     pad = 0.05 * (span[1] - span[0]) if span[1] > span[0] else 0.05 * span[0]
