@@ -101,7 +101,8 @@ def analyse(bed, margin=None, gap=0.0, r_max=None, bins=150, dz=None, surface_he
     """Compute everything about ``bed``; ``.numbers`` is :func:`measure`'s dict.
 
     margin [m] of the bulk window (default 3 mean diameters); gap [m] tolerance of the
-    geometric contacts; r_max [m], bins of g(r) (default 3 mean diameters, 150 bins); dz [m]
+    geometric contacts; r_max [m], bins of g(r) (default 3 mean diameters, 150 bins; at most
+    half a period, and at most the margin in a walled box); dz [m]
     slab thickness of phi(z) (default mean diameter / 20); surface_height [m] (default from
     the height map)."""
     d_mean = mean_diameter(bed)
@@ -111,7 +112,13 @@ def analyse(bed, margin=None, gap=0.0, r_max=None, bins=150, dz=None, surface_he
     packing = PackingFraction(window).compute(bed)
     profile = PackingProfile(dz=dz).compute(bed)
     coord = CoordinationNumber("geometry", gap=gap, window=window).compute(bed)
-    r_max = min(3.0 * d_mean if r_max is None else r_max, 0.5 * float(np.min(np.where(bed.periodic[:2], bed.box_lengths[:2], np.inf))))
+    # g(r) must search no farther than half a period (minimum image) nor, in a walled box,
+    # than the references' distance from the side walls (the window margin)
+    caps = [3.0 * d_mean if r_max is None else r_max]
+    caps += [0.5 * L for L, p in zip(bed.box_lengths[:2], bed.periodic[:2]) if p]
+    if not np.all(bed.periodic[:2]):
+        caps.append(margin)
+    r_max = min(caps)
     pc = PairCorrelation(r_max=r_max, bins=bins, window=window).compute(bed)
     numbers = {
         "engine": bed.engine, "status": bed.status, "n_particles": int(bed.n), "mean_diameter": d_mean,

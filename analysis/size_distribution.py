@@ -12,10 +12,11 @@ The difference of two distributions is the Kolmogorov-Smirnov distance
 D = max_d |F_bed(d) - F_requested(d)|, on each basis; diameters equal to 1e-9 relative are
 the same size (a diameter read back from an engine may differ in the last digit).
 
-Pitfalls: levelling removes more large particles than small ones from the top (seed
-section 3.2.2, amendment b); compare the bed before and after levelling, on the volume
-basis too, where large particles weigh more.  A small bed sampled from a continuous PSD
-differs from it by about 1 / sqrt(N) in D by chance alone.
+Pitfalls: levelling removes particles by their height, which need not be blind to their
+size (seed section 3.2.2: a reference plane that depends on r, large particles kept under
+small ones); compare the bed before and after levelling (``compare_before_after``), on the
+volume basis too, where large particles weigh more.  A small bed sampled from a continuous
+PSD differs from it by about 1 / sqrt(N) in D by chance alone.
 """
 from __future__ import annotations
 
@@ -131,4 +132,26 @@ def compare(bed, scene=None) -> dict:
     if "requested" in psds:
         for basis in ("number", "volume"):
             out[f"psd_ks_{basis}"] = ks_distance(psds["bed"], psds["requested"], basis)
+    return out
+
+
+def compare_before_after(before, after) -> dict:
+    """How a bed's PSD changed, e.g. by levelling (``after`` a subset of ``before``):
+    KS distances between the two on both bases, d50 on both bases before and after [m],
+    the fraction of particles and of solid volume removed, and ``removed_by_size``: for each
+    diameter of ``before`` [m], the fraction of its particles missing from ``after`` (sizes
+    matched to 1e-9 relative; for at most 64 distinct sizes, else omitted)."""
+    a, b = bed_distribution(before), bed_distribution(after)
+    out = {f"psd_ks_{basis}_before_after": ks_distance(a, b, basis) for basis in ("number", "volume")}
+    for basis in ("number", "volume"):
+        out[f"d50_{basis}_before"] = a.quantile(0.5, basis)
+        out[f"d50_{basis}_after"] = b.quantile(0.5, basis)
+    out["removed_number_fraction"] = 1.0 - after.n / before.n
+    out["removed_volume_fraction"] = 1.0 - float(after.volumes.sum() / before.volumes.sum())
+    if len(a.diameters) <= 64:
+        def counts(bed):
+            k = np.searchsorted(a.diameters * (1 - _SAME_SIZE_RTOL), bed.diameters, side="right") - 1
+            return np.bincount(np.clip(k, 0, len(a.diameters) - 1), minlength=len(a.diameters))
+        n0, n1 = counts(before), counts(after)
+        out["removed_by_size"] = {float(d): float(1 - m / n) for d, n, m in zip(a.diameters, n0, n1)}
     return out

@@ -76,3 +76,20 @@ def test_size_distribution_bad_input():
         ParticleSizeDistribution([1e-5], [1.0]).quantile(0.0)
     with pytest.raises(ValueError, match="scene is empty"):
         requested_distribution({})
+
+
+def test_compare_before_after_levelling(reference_scene):
+    from analysis.size_distribution import compare_before_after
+
+    bed = _bed(reference_scene, 2000, seed=6)
+    big = np.flatnonzero(np.isclose(bed.diameters, 65e-6))
+    keep = np.ones(bed.n, bool)
+    keep[big[:37]] = False  # 37 of the 74 largest spheres
+    c = compare_before_after(bed, bed.subset(keep))
+    assert c["removed_number_fraction"] == pytest.approx(37 / 2000)
+    assert c["removed_by_size"][65e-6] == pytest.approx(0.5)
+    assert all(v == 0 for d, v in c["removed_by_size"].items() if d < 64e-6)
+    assert c["psd_ks_volume_before_after"] > c["psd_ks_number_before_after"] > 0
+    assert c["removed_volume_fraction"] > c["removed_number_fraction"]
+    same = compare_before_after(bed, bed)
+    assert same["psd_ks_number_before_after"] == 0 and same["removed_volume_fraction"] == pytest.approx(0, abs=1e-15)
