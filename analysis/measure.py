@@ -5,7 +5,9 @@ YADE-LAMMPS comparison, parameter studies) calls :func:`measure` (or :func:`anal
 computed objects as well), so that every number is defined once:
 
 - the bulk window (``analysis.packing.bulk_window``, margins of ``margin`` [m], default
-  3 mean diameters, from the floor, side walls and top surface);
+  3 mean diameters, from the floor, side walls and top surface; a bed thinner than 7 mean
+  diameters gets margins of (thickness - d_mean) / 2, down to 1 mean diameter, and the
+  margin used is reported);
 - packing fraction and porosity in it (exact sphere-window volumes);
 - coordination number from geometry (``gap`` [m] tolerance) and, when the bed has a contact
   list, from it; rattlers (Z + W < 2) and wall contacts apart; particles with centres in the
@@ -31,6 +33,8 @@ from .pair_correlation import PairCorrelation
 from .profiles import PackingProfile
 from .size_distribution import bed_distribution, compare, requested_distribution
 
+MIN_DEFAULT_MARGIN_DIAMETERS = 1.0
+
 # key -> (unit, description)
 QUANTITIES = {
     "engine": ("", "engine that made the bed"),
@@ -42,7 +46,7 @@ QUANTITIES = {
     "window_z_low": ("m", "bulk window bottom"),
     "window_z_high": ("m", "bulk window top"),
     "window_volume": ("m^3", "bulk window volume"),
-    "margin": ("m", "bulk window margin from floor, walls, surface"),
+    "margin": ("m", "bulk window margin from floor, walls, surface (default 3 d_mean, less in a thin bed)"),
     "n_bulk": ("-", "particles with centres in the bulk window"),
     "packing_fraction": ("-", "bulk packing fraction phi (exact sphere volumes in the window)"),
     "porosity": ("-", "bulk porosity 1 - phi"),
@@ -100,14 +104,22 @@ def _f(x):
 def analyse(bed, margin=None, gap=0.0, r_max=None, bins=150, dz=None, surface_height=None) -> BedAnalysis:
     """Compute everything about ``bed``; ``.numbers`` is :func:`measure`'s dict.
 
-    margin [m] of the bulk window (default 3 mean diameters); gap [m] tolerance of the
+    margin [m] of the bulk window (default 3 mean diameters, less for a bed thinner than
+    7 mean diameters so that the window stays one mean diameter tall, at least
+    ``MIN_DEFAULT_MARGIN_DIAMETERS``; the margin used is ``numbers["margin"]``); gap [m] tolerance of the
     geometric contacts; r_max [m], bins of g(r) (default 3 mean diameters, 150 bins; at most
     half a period, and at most the margin in a walled box); dz [m]
     slab thickness of phi(z) (default mean diameter / 20); surface_height [m] (default from
     the height map)."""
     d_mean = mean_diameter(bed)
-    margin = DEFAULT_MARGIN_DIAMETERS * d_mean if margin is None else margin
     surface = top_surface_height(bed) if surface_height is None else surface_height
+    if margin is None:
+        # 3 mean diameters; a thin bed keeps a window one mean diameter tall
+        thickness = surface - bed.box_low[2]
+        margin = min(DEFAULT_MARGIN_DIAMETERS * d_mean, 0.5 * (thickness - d_mean))
+        if margin < MIN_DEFAULT_MARGIN_DIAMETERS * d_mean:
+            raise ValueError(f"the bed is {thickness / d_mean:.2f} mean diameters thick: too thin for a bulk window with "
+                             f"margins of {MIN_DEFAULT_MARGIN_DIAMETERS} mean diameter; pass margin= explicitly")
     window = bulk_window(bed, margin=margin, surface_height=surface)
     packing = PackingFraction(window).compute(bed)
     profile = PackingProfile(dz=dz).compute(bed)

@@ -57,7 +57,10 @@ def main(argv=None) -> int:
         if not os.path.exists(path):
             parser.error(f"bed file not found: {path}")
         bed = Bed.load(path)
-        analyses.append(analyse(bed, **options))
+        try:
+            analyses.append(analyse(bed, **options))
+        except ValueError as exc:
+            parser.error(f"{path}: {exc}" + ("" if args.margin is not None else " (see --margin)"))
         n = analyses[-1].numbers
         print(f"{label}: N = {n['n_particles']}, phi = {n['packing_fraction']:.4f}, "
               f"Z = {n['coordination_number_mean']:.3f}, rattlers = {n['rattler_fraction']:.3f}", flush=True)

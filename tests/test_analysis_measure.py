@@ -67,3 +67,15 @@ def test_measure_options_change_the_window():
     assert m1["coordination_number_mean"] == m2["coordination_number_mean"] == 6
     with pytest.raises(ValueError, match="margin"):
         measure(bed, margin=-1.0)
+
+
+def test_thin_bed_gets_a_smaller_default_margin_and_says_so():
+    d = 1e-4
+    bed = simple_cubic_bed((4, 4, 5), spacing=d)  # 5 diameters thick
+    m = measure(bed, gap=1e-12)
+    assert m["margin"] == pytest.approx(2 * d)  # (5 d - d) / 2
+    assert m["window_z_high"] - m["window_z_low"] == pytest.approx(d)
+    assert m["packing_fraction"] == pytest.approx(math.pi / 6, abs=1e-9)  # one whole lattice period
+    with pytest.raises(ValueError, match="too thin"):
+        measure(simple_cubic_bed((4, 4, 2), spacing=d))
+    assert measure(simple_cubic_bed((4, 4, 2), spacing=d), margin=0.5 * d, gap=1e-12)["n_bulk"] == 16
