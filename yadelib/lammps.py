@@ -1,0 +1,797 @@
+"""The LAMMPS reference of a scene: input written from the scene, ``lmp`` run, bed read back.
+
+Engine-free: imports neither YADE nor a LAMMPS Python module; LAMMPS (Debian's ``lmp``,
+29 Sep 2021, GRANULAR package) runs as a subprocess in a run folder.
+
+    bed = deposit(scene, "results/lammps/run1", pair="granular_tsuji", seed=1)
+
+Where every LAMMPS number comes from (SI, ``units si``; ``yadelib.contact`` gives the formulas,
+so YADE and LAMMPS read one source)::
+
+  LAMMPS                      from the scene
+  -------------------------   ---------------------------------------------------------------
+  timestep                    contact.scene_time_step(scene), the same rule as YADE
+  neighbor skin               0.2 r_min (YADE: InsertionSortCollider.verletDist = 0.2 r_min)
+  fix gravity                 scene.gravity, -z
+  create_box types            one atom type per scene material (type = material_index + 1)
+  fix pour dens               material density
+  fix pour diam one           one fix per (material, size class) per group; counts from
+                              psd.powder_particles over all N particles, then cut into groups
+  fix wall/gran               floor zplane 0 (walled box: also xplane 0 Lx, yplane 0 Ly),
+                              one fix per material group with that material's pair values
+                              against box.wall_material (sphere-plane: R_e = R, m* = m)
+
+  pair "granular_tsuji" (default; the law YADE runs, Law2_ScGeom_MindlinPhys_Mindlin):
+    pair_style granular, per type pair i j and per wall:
+      hertz kn e_in damping tsuji tangential mindlin/force kt xgammat mu limit_damping
+    kn      = 4/3 E*      (F_n = kn sqrt(R_e delta) delta, the seed's eq. 3.2 elastic term);
+                           'hertz' with kn = 4/3 E* is what 'hertz/material E nu' computes for one
+                           material (test_lammps checks they agree), but it can also express a
+                           pair of two materials and the walls, so we give kn ourselves
+    kt      = 8 G*        (F_t increment = kt sqrt(R_e delta) d xi: Mindlin's tangent stiffness;
+                           'mindlin/force' accumulates the force incrementally as YADE does)
+    e_in    = the input whose LAMMPS polynomial alpha(e_in) (``lammps_tsuji_alpha``) equals
+              a = 2 sqrt(3/2) beta(e), beta = contact.tsuji_damping_ratio(e); LAMMPS damps
+              with alpha sqrt(m* kn a_c) v_n (a_c = sqrt(R_e delta)), which in the
+              dimensionless impact x'' = -x^1.5 - a x^0.25 x' is a = alpha, the same equation
+              as YADE's c_n = 2 beta sqrt(m* k_n). 'limit_damping' keeps the normal force
+              repulsive, as YADE does, so e is that of contact.tsuji_restitution. There is no
+              'damping coeff_restitution' in this LAMMPS, and giving e itself is wrong: its
+              polynomial maps 0.8 to alpha = 0.113, e = 0.858.
+    xgammat = sqrt(4 G*/E*) = sqrt(k_t/k_n) (tangential/normal damping ratio of YADE's
+              betas = betan: c_s/c_n = sqrt(k_s/k_n) with k_n = 2E* a_c, k_s = 8G* a_c)
+    mu      = contact.pair_friction, e = contact.pair_restitution
+
+  pair "hertz_history" (the seed's eq. 3.2-3.3 as written, LAMMPS' classic style):
+    pair_style gran/hertz/history kn kt gamma_n gamma_t mu 1  (and fix wall/gran hertz/history)
+      F = sqrt(R_e delta) [(kn delta - m* gamma_n v_n) n - (kt s_t + m* gamma_t v_t)]
+    kn = 4/3 E*, kt = 8 G* (as above; beta_Kn, beta_Kt of eq. 3.2-3.3), one global set, so
+    every particle material must have the same E, nu, e, mu (else ConfigError).
+    gamma_n [1/(m s)]: this damping scales as m* sqrt(delta), so e depends on size and speed:
+      x'' = -x^1.5 - b x^0.5 x',  b = gamma_n sqrt(R_e X) X / v,  X = (m* v^2 / (kn sqrt R_e))^(2/5);
+      gamma_n is set so that e = the scene's restitution for two mean particles (wall: one
+      mean particle on the plane) at contact.reference_speed. No limit_damping (the seed's
+      LAMMPS had none; the force may turn attractive at the end of a contact, as in the ODE).
+    gamma_t = xgammat gamma_n (same ratio as above).
+
+Insertion (seed Fig. 3.3): the groups of ``insertion.group_size`` are dropped into the block
+[0, Lx] x [0, Ly] x [z_bottom, z_top] (walled: inset by r_max from the side walls), one
+group every ``insertion.interval`` (``"auto"``: when every particle of the previous group is
+entirely below z_bottom).  ``fix pour`` details that matter:
+
+* Its count per insertion is int(vol_fraction V / V_particle) with V = dx max(dy, 1) dz: it
+  clamps dy to >= 1 (for quasi-2d runs), which in SI makes V absurdly large and makes it try
+  to insert everything at once.  We give each fix ``vol`` = (n + 1/2) V_particle / V with that
+  same clamped V, so the count per insertion is exactly the group's n (checked in the log).
+* A fix with particles left re-inserts on every new ``run``; each of ours inserts its whole
+  count on its first step and is removed right after (``unfix``), so later runs insert nothing.
+* It places centres at heights h = z_top - u^2 (z_top - z_bottom), u uniform (more near the
+  top: mean z_top - (z_top - z_bottom)/3), random x, y; re-draws x, y on overlap with any
+  particle in or near the volume (``insertion.max_attempts`` per particle).
+* It gives v_z = -sqrt(v0^2 + 2 g (z_top - h)) (v0 = 0 unless ``vel``): the speed of a fall
+  from the top of the volume.  ``insertion_velocity="scene"`` (default) sets the new particles'
+  velocity to ``insertion.velocity`` (Table 3.1: 0) after that first step, as YADE inserts
+  them; ``"pour"`` keeps fix pour's fall speed (the seed's practice) with v0 = insertion.velocity.
+  The one step each particle moves with the pour speed is <= sqrt(2 g dz) dt (~4e-8 m here).
+* ``atom_modify map array`` crashes with fix pour; we never set it.
+
+Settling (the rule of ``Stopping``): after the last group has left the insertion volume (so
+that particles put at rest in the air do not count as settled), ``fix halt`` checks
+KE* = (KE_trans + KE_rot) / (N m_mean g d_mean) every ``check_interval`` and ends the run below
+``ke_threshold``; ``max_time`` of simulated time ends it as "not settled".
+
+Output: ``write_dump`` of id type x y z radius v omega with ``format float %.17g`` (exact
+doubles; the default precision hides micrometre overlaps), read into a :class:`Bed`
+(engine "lammps"); contacts from that geometry (overlap > 0), normal forces their elastic
+Hertz part kn sqrt(R_e) delta^1.5 (the damping part vanishes in a settled bed).
+"""
+from __future__ import annotations
+
+import functools
+import math
+import os
+import re
+import shutil
+import subprocess
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
+
+from . import contact, psd
+from .bed import FLOOR, X_HIGH, X_LOW, Y_HIGH, Y_LOW, Bed, bed_from_scene_box
+from .config import ConfigError, Scene
+from .fileio import atomic_write
+
+LMP = os.environ.get("YADELIB_LMP", "lmp")
+PAIRS = ("granular_tsuji", "hertz_history")
+INSERTION_VELOCITIES = ("scene", "pour")
+SKIN_FRACTION = 0.2  # neighbour skin / r_min, as YADE's verletDist
+INPUT_NAME, LOG_NAME, SCREEN_NAME, DUMP_NAME = "in.deposit", "log.lammps", "screen.txt", "bed.dump"
+SEED_MAX = 900_000_000  # LAMMPS' Park-Miller generator wants 0 < seed < 2^31 - 1
+
+
+class LammpsError(RuntimeError):
+    """LAMMPS failed or did not do what the input asked; the message quotes LAMMPS."""
+
+
+# --------------------------------------------------------------------------- calibration
+
+
+def lammps_tsuji_alpha(e_input: float) -> float:
+    """alpha(e) of LAMMPS 2021 ``damping tsuji`` (its fitted polynomial, pair_granular.cpp)."""
+    c = e_input
+    return (1.2728 - 4.2783 * c + 11.087 * c ** 2 - 22.348 * c ** 3 + 27.467 * c ** 4
+            - 18.022 * c ** 5 + 4.8218 * c ** 6)
+
+
+def tsuji_alpha(restitution: float) -> float:
+    """alpha that gives ``restitution`` in x'' = -x^1.5 - alpha x^0.25 x' (clipped force),
+    i.e. a = 2 sqrt(3/2) beta with beta = contact.tsuji_damping_ratio."""
+    return 2.0 * math.sqrt(1.5) * contact.tsuji_damping_ratio(restitution)
+
+
+TSUJI_MIN_RESTITUTION = None  # filled below: e at alpha(0), the most LAMMPS' polynomial gives
+
+
+@functools.lru_cache(maxsize=256)
+def tsuji_input_restitution(restitution: float) -> float:
+    """The number to give LAMMPS ``damping tsuji`` so that the restitution is ``restitution``
+    (inverse of ``lammps_tsuji_alpha`` at ``tsuji_alpha(restitution)``; e = 1 gives 1.0,
+    whose alpha = 3e-4 means e = 0.9996)."""
+    if not 0.0 < restitution <= 1.0:
+        raise ValueError(f"restitution must be in (0, 1], got {restitution}")
+    alpha = tsuji_alpha(restitution)
+    if alpha > lammps_tsuji_alpha(0.0):
+        raise ValueError(f"restitution {restitution} is below what LAMMPS' damping tsuji can give "
+                         f"({TSUJI_MIN_RESTITUTION:.4f}, its alpha(0) = {lammps_tsuji_alpha(0.0)})")
+    if alpha <= lammps_tsuji_alpha(1.0):
+        return 1.0
+    return float(brentq(lambda c: lammps_tsuji_alpha(c) - alpha, 0.0, 1.0, xtol=1e-14))
+
+
+def damped_hertz_restitution(b: float, exponent: float, limit_damping: bool) -> float:
+    """Restitution of the dimensionless Hertz impact x'' = -x^1.5 - b x^exponent x',
+    x(0) = 0, x'(0) = 1.  exponent 0.25: Tsuji (YADE, LAMMPS damping tsuji);
+    exponent 0.5: LAMMPS gran/hertz/history.  ``limit_damping``: the force is never
+    attractive (YADE; LAMMPS ``limit_damping``)."""
+    if b == 0:
+        return 1.0
+
+    def rhs(t, y):
+        x, v = y
+        xp = max(x, 0.0)
+        acc = -xp ** 1.5 - b * xp ** exponent * v
+        return [v, min(acc, 0.0) if limit_damping else acc]
+
+    def separated(t, y):
+        return y[0] if t > 1e-9 else 1.0
+
+    separated.terminal, separated.direction = True, -1
+    sol = solve_ivp(rhs, (0.0, 200.0), [0.0, 1.0], events=separated, rtol=1e-10, atol=1e-13, max_step=0.01)
+    if len(sol.y_events[0]) == 0:
+        return 0.0
+    return float(-sol.y_events[0][0][1])
+
+
+def hertz_history_overlap_scale(kn, r_eff, m_eff, speed):
+    """X = (m* v^2 / (kn sqrt(R_e)))^(2/5) [m], the overlap scale of the impact."""
+    return (m_eff * speed ** 2 / (kn * math.sqrt(r_eff))) ** 0.4
+
+
+def hertz_history_b(gamma_n, kn, r_eff, m_eff, speed) -> float:
+    """Dimensionless damping b = gamma_n sqrt(R_e X) X / v of gran/hertz/history."""
+    X = hertz_history_overlap_scale(kn, r_eff, m_eff, speed)
+    return gamma_n * math.sqrt(r_eff * X) * X / speed
+
+
+@functools.lru_cache(maxsize=64)
+def _hertz_history_b_for(restitution: float) -> float:
+    if restitution >= 1.0:
+        return 0.0
+    f = lambda b: damped_hertz_restitution(b, 0.5, False) - restitution  # noqa: E731
+    hi = 1.0
+    while f(hi) > 0:
+        hi *= 2.0
+        if hi > 1e4:
+            raise ValueError(f"restitution {restitution} is out of reach of gran/hertz/history")
+    return float(brentq(f, 0.0, hi, xtol=1e-13))
+
+
+def hertz_history_gamma_n(restitution, kn, r_eff, m_eff, speed) -> float:
+    """gamma_n [1/(m s)] of gran/hertz/history that gives ``restitution`` for a pair with
+    R_e, m* hitting at ``speed`` (the force is not limited, as in that LAMMPS style)."""
+    b = _hertz_history_b_for(float(restitution))
+    X = hertz_history_overlap_scale(kn, r_eff, m_eff, speed)
+    return b * speed / (math.sqrt(r_eff * X) * X)
+
+
+def hertz_history_restitution(gamma_n, kn, r_eff, m_eff, speed) -> float:
+    """e of gran/hertz/history for one pair and impact speed (depends on both)."""
+    return damped_hertz_restitution(hertz_history_b(gamma_n, kn, r_eff, m_eff, speed), 0.5, False)
+
+
+TSUJI_MIN_RESTITUTION = contact.tsuji_restitution(lammps_tsuji_alpha(0.0))
+
+
+# --------------------------------------------------------------------------- parameters
+
+
+@dataclass(frozen=True)
+class ContactParameters:
+    """LAMMPS numbers of one contact (type pair or type-wall), SI.
+
+    kn = 4/3 E* [Pa], kt = 8 G* [Pa], restitution e and friction mu of the pair, damping:
+    ``tsuji_input`` (granular_tsuji) or ``gamma_n`` [1/(m s)] (hertz_history), tangential/normal
+    damping ratio ``xgammat``; ``r_eff``, ``m_eff`` of the calibration pair (hertz_history)."""
+
+    kn: float
+    kt: float
+    restitution: float
+    friction: float
+    xgammat: float
+    tsuji_input: float = 0.0
+    gamma_n: float = 0.0
+    r_eff: float = 0.0
+    m_eff: float = 0.0
+
+    def granular_args(self) -> str:
+        return (f"hertz {self.kn:.17g} {self.tsuji_input:.17g} damping tsuji "
+                f"tangential mindlin/force {self.kt:.17g} {self.xgammat:.17g} {self.friction:.17g} limit_damping")
+
+    def hertz_history_args(self) -> str:
+        return (f"{self.kn:.17g} {self.kt:.17g} {self.gamma_n:.17g} {self.xgammat * self.gamma_n:.17g} "
+                f"{self.friction:.17g} 1")
+
+
+def _mean_radius(scene, material_name):
+    """Number-mean radius [m] of the particles of one material."""
+    f = psd.component_number_fractions(scene.powder)
+    comps = [(fi, c) for fi, c in zip(f, scene.powder.components) if c.material == material_name]
+    if not comps:
+        comps = [(fi, c) for fi, c in zip(f, scene.powder.components)]
+    w = sum(fi for fi, _ in comps)
+    return sum(fi * psd.moment(c.size_distribution, 1) for fi, c in comps) / w / 2.0
+
+
+def contact_parameters(scene: Scene, mat_i: str, mat_j: str = None, pair: str = "granular_tsuji",
+                       speed: float = None) -> ContactParameters:
+    """The LAMMPS parameters of materials ``mat_i``-``mat_j`` (``mat_j=None``: a particle of
+    ``mat_i`` against the wall, whose material is ``box.wall_material``).  ``speed`` for the
+    hertz_history calibration defaults to ``contact.reference_speed(scene)``."""
+    a = scene.materials[mat_i]
+    b = scene.materials[mat_j if mat_j is not None else scene.box.wall_material]
+    E = contact.effective_modulus(a.youngs_modulus, a.poisson_ratio, b.youngs_modulus, b.poisson_ratio)
+    G = contact.effective_shear_modulus(a.youngs_modulus, a.poisson_ratio, b.youngs_modulus, b.poisson_ratio)
+    e, mu = contact.pair_restitution(a, b), contact.pair_friction(a, b)
+    kn, kt = 4.0 / 3.0 * E, 8.0 * G
+    xgammat = math.sqrt(4.0 * G / E)
+    if pair == "granular_tsuji":
+        return ContactParameters(kn=kn, kt=kt, restitution=e, friction=mu, xgammat=xgammat,
+                                 tsuji_input=tsuji_input_restitution(e))
+    if pair != "hertz_history":
+        raise ValueError(f"pair must be one of {PAIRS}, got {pair!r}")
+    v = contact.reference_speed(scene) if speed is None else speed
+    ri = _mean_radius(scene, mat_i)
+    mi = contact.sphere_mass(ri, a.density)
+    if mat_j is None:
+        r_eff, m_eff = ri, mi
+    else:
+        rj = _mean_radius(scene, mat_j)
+        r_eff, m_eff = contact.effective_radius(ri, rj), contact.effective_mass(mi, contact.sphere_mass(rj, b.density))
+    return ContactParameters(kn=kn, kt=kt, restitution=e, friction=mu, xgammat=xgammat,
+                             gamma_n=hertz_history_gamma_n(e, kn, r_eff, m_eff, v), r_eff=r_eff, m_eff=m_eff)
+
+
+def target_particle_count(scene: Scene) -> int:
+    """N of the scene's insertion target: a count, a solid volume / mean particle volume, or
+    a bed height h: Lx Ly h phi_assumed / mean particle volume."""
+    ins = scene.insertion
+    if ins.target_kind == "particles":
+        return int(ins.target_value)
+    v_mean = psd.mixture_mean_particle_volume(scene.powder)
+    if ins.target_kind == "solid_volume":
+        return max(1, int(round(ins.target_value / v_mean)))
+    return max(1, int(round(scene.box.length_x * scene.box.length_y * ins.target_value
+                            * ins.assumed_packing_fraction / v_mean)))
+
+
+@dataclass(frozen=True)
+class PourFix:
+    """One fix pour: ``count`` spheres of ``diameter`` [m] and ``material`` (atom ``type``) into
+    the horizontal slab number ``slab`` of the insertion volume."""
+
+    material: str
+    type: int
+    diameter: float
+    density: float
+    count: int
+    seed: int
+    slab: int = 0
+
+
+@dataclass
+class LammpsSetup:
+    """Everything the input script needs, derived from the scene (see the module docstring)."""
+
+    scene: Scene
+    pair: str
+    insertion_velocity: str
+    dt: float
+    skin: float
+    n_particles: int
+    groups: list                      # list of lists of PourFix
+    n_interval: int                   # steps between groups (0: "auto")
+    n_check: int
+    n_max: int
+    ke_scale: float
+    pair_coeffs: dict                 # (type_i, type_j) -> ContactParameters
+    wall_coeffs: dict                 # type -> ContactParameters
+    insertion_box: tuple              # (x0, x1, y0, y1, z0, z1)
+    n_slabs: int = 1                  # horizontal slabs of the insertion volume, one fix pour each
+    materials_in_powder: list = field(default_factory=list)
+
+    @property
+    def material_names(self):
+        return self.scene.material_names
+
+
+def _derived_seed(scene_seed: int, *keys) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence([int(scene_seed), *keys]))
+
+
+def lammps_setup(scene: Scene, pair: str = "granular_tsuji", insertion_velocity: str = "scene") -> LammpsSetup:
+    """Check that LAMMPS can express ``scene`` and derive all its numbers.  Raises
+    :class:`ConfigError` (naming the scene field) or ``ValueError`` (argument) before anything runs."""
+    if pair not in PAIRS:
+        raise ValueError(f"pair must be one of {', '.join(PAIRS)}, got {pair!r}")
+    if insertion_velocity not in INSERTION_VELOCITIES:
+        raise ValueError(f"insertion_velocity must be one of {', '.join(INSERTION_VELOCITIES)}, got {insertion_velocity!r}")
+    ins, box = scene.insertion, scene.box
+    if scene.contact.law != "hertz_mindlin":
+        raise ConfigError("contact.law", scene.contact.law,
+                          "the LAMMPS reference runs Hertz-Mindlin only ('hertz_mindlin'); "
+                          "pick the LAMMPS form with pair='granular_tsuji' or 'hertz_history'")
+    if ins.follow_surface:
+        raise ConfigError("insertion.follow_surface", True,
+                          "must be false for LAMMPS: fix pour's volume is fixed (its 'rate' moves it at a "
+                          "constant speed, it cannot follow the bed surface)")
+    for i, c in enumerate(scene.powder.components):
+        if c.size_distribution.kind != "discrete":
+            raise ConfigError(f"powder.components[{i}].size_distribution.kind", c.size_distribution.kind,
+                              "must be 'discrete' for LAMMPS (fix pour inserts size classes); "
+                              "give the PSD as a table of diameters and fractions")
+    powder_materials = sorted({c.material for c in scene.powder.components})
+    for name in powder_materials:
+        e = contact.pair_restitution(scene.materials[name], scene.wall_material)
+        for other in powder_materials + [None]:
+            ee = e if other is None else contact.pair_restitution(scene.materials[name], scene.materials[other])
+            if pair == "granular_tsuji" and ee < TSUJI_MIN_RESTITUTION:
+                raise ConfigError(f"materials.{name}.restitution", scene.materials[name].restitution,
+                                  f"must be >= {TSUJI_MIN_RESTITUTION:.4f} with LAMMPS damping tsuji "
+                                  "(its polynomial cannot damp more)")
+    if pair == "hertz_history":
+        props = {(m.youngs_modulus, m.poisson_ratio, m.restitution, m.friction)
+                 for m in (scene.materials[n] for n in powder_materials)}
+        if len(props) > 1:
+            raise ConfigError("powder.components", powder_materials,
+                              "gran/hertz/history has one global set of coefficients: all powder materials must "
+                              "have the same youngs_modulus, poisson_ratio, restitution and friction "
+                              "(use pair='granular_tsuji' for mixtures)")
+
+    dt = contact.scene_time_step(scene)
+    r_min = min(psd.diameter_bounds(c.size_distribution)[0] for c in scene.powder.components) / 2
+    r_max = max(psd.diameter_bounds(c.size_distribution)[1] for c in scene.powder.components) / 2
+    n_total = target_particle_count(scene)
+    n_max = int(math.ceil(scene.stopping.max_time / dt))
+    n_check = max(1, int(round(scene.stopping.check_interval / dt)))
+    n_interval = 0 if ins.interval == "auto" else max(1, int(round(ins.interval / dt)))
+    n_groups = -(-n_total // ins.group_size)
+    if n_interval and (n_groups - 1) * n_interval >= n_max:
+        raise ConfigError("stopping.max_time", scene.stopping.max_time,
+                          f"must exceed the insertion time ({n_groups - 1} intervals of {ins.interval} s)")
+
+    rng = _derived_seed(scene.seed, 6)
+    diameters, comp = psd.powder_particles(scene.powder, n_total, rng)
+    d_max = 2.0 * r_max
+    n_slabs = max(1, int(math.ceil((ins.z_top - ins.z_bottom) / d_max - 1e-9)))
+    groups = []
+    for g in range(n_groups):
+        lo, hi = g * ins.group_size, min(n_total, (g + 1) * ins.group_size)
+        # the group's particles (already in random order) go to the slabs in equal shares
+        slab = (np.arange(hi - lo) * n_slabs) // (hi - lo)
+        keys = sorted({(int(m), int(k), float(d)) for m, k, d in zip(slab, comp[lo:hi], diameters[lo:hi])},
+                      key=lambda t: (t[0], -t[2], t[1]))
+        fixes = []
+        for m, k, d in keys:
+            mat = scene.powder.components[k].material
+            count = int(np.sum((slab == m) & (comp[lo:hi] == k) & (diameters[lo:hi] == d)))
+            fixes.append(PourFix(material=mat, type=scene.material_index(mat) + 1, diameter=d,
+                                 density=scene.materials[mat].density, count=count,
+                                 seed=int(rng.integers(1, SEED_MAX)), slab=m))
+        groups.append(fixes)
+
+    names = scene.material_names
+    pair_coeffs = {}
+    for i, a in enumerate(names):
+        for j in range(i, len(names)):
+            pair_coeffs[(i + 1, j + 1)] = contact_parameters(scene, a, names[j], pair)
+    wall_coeffs = {scene.material_index(n) + 1: contact_parameters(scene, n, None, pair) for n in powder_materials}
+
+    inset = r_max if box.kind == "walled" else 0.0
+    insertion_box = (inset, box.length_x - inset, inset, box.length_y - inset, ins.z_bottom, ins.z_top)
+    return LammpsSetup(scene=scene, pair=pair, insertion_velocity=insertion_velocity, dt=dt,
+                       skin=SKIN_FRACTION * r_min, n_particles=n_total, groups=groups, n_interval=n_interval,
+                       n_check=n_check, n_max=n_max, ke_scale=contact.ke_star_scale(scene),
+                       pair_coeffs=pair_coeffs, wall_coeffs=wall_coeffs, insertion_box=insertion_box,
+                       n_slabs=n_slabs, materials_in_powder=powder_materials)
+
+
+# --------------------------------------------------------------------------- the input script
+
+
+def _g(x) -> str:
+    return f"{x:.17g}"
+
+
+def slab_bounds(setup: LammpsSetup, m: int) -> tuple:
+    """(z_lo, z_hi) [m] of slab ``m`` of the insertion volume."""
+    z0, z1 = setup.insertion_box[4:]
+    h = (z1 - z0) / setup.n_slabs
+    return z0 + m * h, (z1 if m == setup.n_slabs - 1 else z0 + (m + 1) * h)
+
+
+def pour_volume(setup: LammpsSetup) -> float:
+    """A slab's volume as fix pour computes it: dx max(dy, 1) dz [m^3] (its quasi-2d clamp)."""
+    x0, x1, y0, y1, z0, z1 = setup.insertion_box
+    return (x1 - x0) * max(y1 - y0, 1.0) * (z1 - z0) / setup.n_slabs
+
+
+def pour_volume_fraction(count: int, diameter: float, volume: float) -> float:
+    """``vol`` for fix pour so that int(vol V / V_particle) = count."""
+    return (count + 0.5) * (math.pi / 6.0 * diameter ** 3) / volume
+
+
+def input_script(setup: LammpsSetup) -> str:
+    """The LAMMPS input of a deposition (``in.deposit``)."""
+    s = setup.scene
+    box, ins = s.box, s.insertion
+    names = setup.material_names
+    periodic = box.kind == "periodic"
+    L = []
+    add = L.append
+    add(f"# yadelib.lammps: deposition of scene '{s.name}' (identity {s.identity()}), seed {s.seed}")
+    add(f"# pair {setup.pair}, insertion velocity '{setup.insertion_velocity}'; see yadelib/lammps.py for every number")
+    add("units           si")
+    add("atom_style      sphere")
+    add("dimension       3")
+    add(f"boundary        {'p p f' if periodic else 'f f f'}")
+    add("comm_modify     vel yes")
+    add(f"region          box block 0 {_g(box.length_x)} 0 {_g(box.length_y)} 0 {_g(box.height)} units box")
+    add(f"create_box      {len(names)} box")
+    for k, n in enumerate(names):
+        add(f"group           m{k + 1} type {k + 1}    # material {n}")
+    add(f"# contact law: kn = 4/3 E*, kt = 8 G*, mu = min, e = min of the pair ({setup.pair})")
+    if setup.pair == "granular_tsuji":
+        add("pair_style      granular")
+        for (i, j), c in setup.pair_coeffs.items():
+            add(f"pair_coeff      {i} {j} {c.granular_args()}    # e = {c.restitution:g} -> tsuji input {c.tsuji_input:.6f}")
+    else:
+        (c,) = {setup.pair_coeffs[(t, t)] for t in setup.wall_coeffs}  # one global set (checked)
+        add(f"pair_style      gran/hertz/history {c.hertz_history_args()}    # gamma_n for e = {c.restitution:g} "
+            f"at {contact.reference_speed(s):.4g} m/s, R_e = {c.r_eff:.4g} m")
+        add("pair_coeff      * *")
+    add(f"neighbor        {_g(setup.skin)} bin    # 0.2 r_min")
+    add("neigh_modify    delay 0 every 1 check yes")
+    add(f"timestep        {_g(setup.dt)}    # contact.scene_time_step ({s.time_step.rule}, fraction {s.time_step.fraction:g})")
+    add(f"fix             gravity all gravity {_g(s.gravity)} vector 0 0 -1")
+    add("fix             integrate all nve/sphere")
+    walls = [("floor", "zplane 0 NULL")]
+    if not periodic:
+        walls += [("xwalls", f"xplane 0 {_g(box.length_x)}"), ("ywalls", f"yplane 0 {_g(box.length_y)}")]
+    for t, c in setup.wall_coeffs.items():
+        law = f"granular {c.granular_args()}" if setup.pair == "granular_tsuji" else f"hertz/history {c.hertz_history_args()}"
+        for wname, geom in walls:
+            add(f"fix             {wname}{t} m{t} wall/gran {law} {geom}")
+    x0, x1, y0, y1, z0, z1 = setup.insertion_box
+    add(f"# insertion volume [{_g(z0)}, {_g(z1)}] m in {setup.n_slabs} slabs (equal shares of each group: "
+        "uniform heights, not fix pour's top-heavy h = z_top - u^2 dz)")
+    for m in range(setup.n_slabs):
+        lo, hi = slab_bounds(setup, m)
+        add(f"region          slab{m + 1} block {_g(x0)} {_g(x1)} {_g(y0)} {_g(y1)} {_g(lo)} {_g(hi)} units box")
+    add("compute         ke_t all ke")
+    add("compute         ke_r all erotate/sphere")
+    add(f"variable        ke_star equal (c_ke_t+c_ke_r)/((count(all)+1.0e-300)*{_g(setup.ke_scale)})    # m_mean g d_mean")
+    add("compute         radius all property/atom radius")
+    add("variable        top_new atom (z+c_radius)*(id>0)")
+    add("compute         top_new all reduce max v_top_new")
+    add("variable        top_new_max equal c_top_new")
+    add("thermo_style    custom step time atoms v_ke_star c_ke_t c_ke_r")
+    add("thermo_modify   norm no lost error flush yes")
+    add(f"thermo          {setup.n_check}")
+    volume = pour_volume(setup)
+    vz = ins.velocity if setup.insertion_velocity == "pour" else 0.0
+    inserted = 0
+    n_max = setup.n_max
+    for g, fixes in enumerate(setup.groups):
+        n_group = sum(f.count for f in fixes)
+        add(f"# ---- group {g + 1} of {len(setup.groups)}: {n_group} particles")
+        for k, f in enumerate(fixes):
+            vol = pour_volume_fraction(f.count, f.diameter, volume)
+            # fall speed from z_top at the slab's top, so that fix pour's v = -sqrt(vz^2 + 2 g (top - h))
+            # is that of a fall from z_top (pour mode; scene mode resets it after the first step)
+            vel = ""
+            if setup.insertion_velocity == "pour":
+                v_top = -math.sqrt(vz ** 2 + 2.0 * s.gravity * (z1 - slab_bounds(setup, f.slab)[1]))
+                vel = f" vel 0 0 0 0 {_g(v_top)}" if v_top != 0.0 else ""
+            add(f"fix             pour{k + 1} m{f.type} pour {f.count} {f.type} {f.seed} region slab{f.slab + 1} "
+                f"diam one {_g(f.diameter)} dens {_g(f.density)} {_g(f.density)} "
+                f"vol {_g(vol)} {ins.max_attempts}{vel}")
+        add("run             1 post no")
+        expected = inserted + n_group
+        add(f"if \"$(count(all)) < {expected}\" then \"print 'YADELIB_SHORT_INSERTION group={g + 1} "
+            f"atoms=$(count(all)) expected={expected}'\" \"jump SELF finish\"")
+        add(f"print           \"YADELIB_INSERTED group={g + 1} step=$(step) atoms=$(count(all))\"")
+        if setup.insertion_velocity == "scene":
+            add(f"group           new id > {inserted}")
+            add(f"velocity        new set 0 0 {_g(ins.velocity)} units box    # insertion.velocity, as YADE")
+            add("group           new delete")
+        for k in range(len(fixes)):
+            add(f"unfix           pour{k + 1}")
+        add(f"variable        top_new atom (z+c_radius)*(id>{inserted})    # top of group {g + 1}'s spheres")
+        inserted = expected
+        last = g == len(setup.groups) - 1
+        if setup.n_interval and not last:
+            nxt = (g + 1) * setup.n_interval
+            add(f"if \"$(step) < {nxt}\" then \"run {nxt} upto post no\"")
+        else:
+            why = "the last group leaves the insertion volume" if last else "auto interval"
+            add(f"fix             wait all halt {setup.n_check} v_top_new_max < {_g(ins.z_bottom)} error continue    # {why}")
+            add(f"if \"$(step) < {n_max}\" then \"run {n_max} upto post no\"")
+            add("unfix           wait")
+        add(f"if \"$(step) >= {n_max}\" then \"jump SELF finish\"")
+    add("# ---- settling: KE* < ke_threshold, checked every check_interval, until max_time")
+    add(f"fix             settle all halt {setup.n_check} v_ke_star < {_g(s.stopping.ke_threshold)} error continue")
+    add(f"if \"$(step) < {n_max}\" then \"run {n_max} upto post no\"")
+    add("label           finish")
+    add(f"write_dump      all custom {DUMP_NAME} id type x y z radius vx vy vz omegax omegay omegaz "
+        "modify format float %.17g")
+    add("print           \"YADELIB_END step=$(step) atoms=$(count(all))\"")
+    return "\n".join(L) + "\n"
+
+
+# --------------------------------------------------------------------------- running LAMMPS
+
+
+@functools.lru_cache(maxsize=1)
+def lammps_version() -> str:
+    """LAMMPS' version line, e.g. '29 Sep 2021 - Update 2'."""
+    exe = shutil.which(LMP)
+    if exe is None:
+        raise LammpsError(f"LAMMPS executable '{LMP}' not found on PATH (Debian package 'lammps'; tools/setup.sh)")
+    out = subprocess.run([exe, "-h"], capture_output=True, text=True, timeout=60).stdout
+    m = re.search(r"Simulator - (.+)$", out.splitlines()[1] if len(out.splitlines()) > 1 else out, re.M)
+    return m.group(1).strip() if m else "unknown"
+
+
+def lammps_errors(text: str) -> list:
+    """The ERROR lines of LAMMPS output, each with the 'Last command' that followed it."""
+    lines = text.splitlines()
+    out = []
+    for i, line in enumerate(lines):
+        if line.startswith("ERROR"):
+            extra = [lines[k] for k in range(i + 1, min(i + 3, len(lines))) if lines[k].startswith("Last command")]
+            out.append(" | ".join([line.strip()] + extra))
+    return out
+
+
+def run_lammps(input_path, folder, timeout=None, threads: int = 1) -> dict:
+    """Run ``lmp -in input_path`` in ``folder``; returns {'screen', 'log', 'wall_time_s'}.
+    Raises :class:`LammpsError` with LAMMPS' own error message when it fails."""
+    exe = shutil.which(LMP)
+    if exe is None:
+        raise LammpsError(f"LAMMPS executable '{LMP}' not found on PATH (Debian package 'lammps'; tools/setup.sh)")
+    folder = os.fspath(folder)
+    env = dict(os.environ, OMP_NUM_THREADS=str(threads))
+    t0 = time.perf_counter()
+    try:
+        proc = subprocess.run([exe, "-in", os.path.basename(input_path), "-log", LOG_NAME, "-nocite"],
+                              cwd=folder, capture_output=True, text=True, timeout=timeout, env=env)
+    except subprocess.TimeoutExpired as exc:
+        raise LammpsError(f"LAMMPS did not finish within {timeout} s in {folder}") from exc
+    wall = time.perf_counter() - t0
+    screen = proc.stdout + proc.stderr
+    atomic_write(os.path.join(folder, SCREEN_NAME), screen)
+    log_path = os.path.join(folder, LOG_NAME)
+    log = open(log_path).read() if os.path.exists(log_path) else ""
+    errors = lammps_errors(screen) or lammps_errors(log)
+    if proc.returncode != 0 or errors:
+        msg = "; ".join(errors) if errors else (screen.strip().splitlines() or ["(no output)"])[-1]
+        raise LammpsError(f"LAMMPS failed (exit {proc.returncode}) in {folder}: {msg}")
+    return {"screen": screen, "log": log, "wall_time_s": wall}
+
+
+def read_dump(path) -> dict:
+    """Columns of a one-snapshot ``dump custom`` file, as float arrays by name, sorted by id."""
+    with open(path) as fh:
+        lines = fh.read().splitlines()
+    try:
+        at = lines.index("ITEM: NUMBER OF ATOMS")
+        n = int(lines[at + 1])
+        head = next(i for i, l in enumerate(lines) if l.startswith("ITEM: ATOMS"))
+    except (ValueError, StopIteration) as exc:
+        raise LammpsError(f"{path} is not a LAMMPS dump file") from exc
+    names = lines[head].split()[2:]
+    data = np.loadtxt(lines[head + 1: head + 1 + n], ndmin=2) if n else np.zeros((0, len(names)))
+    if len(data) != n:
+        raise LammpsError(f"{path} has {len(data)} atom rows, its header says {n}")
+    cols = {name: data[:, k] for k, name in enumerate(names)}
+    order = np.argsort(cols["id"], kind="stable")
+    return {k: v[order] for k, v in cols.items()}
+
+
+def read_thermo(log_text: str) -> dict:
+    """Thermo rows of a LAMMPS log as arrays by column name (duplicate steps dropped)."""
+    rows, names = {}, None
+    for line in log_text.splitlines():
+        parts = line.split()
+        if parts and parts[0] == "Step":
+            names = parts
+            continue
+        if names is None:
+            continue
+        if line.startswith("Loop time") or len(parts) != len(names):
+            names = None if line.startswith("Loop time") else names
+            continue
+        try:
+            values = [float(p) for p in parts]
+        except ValueError:
+            continue
+        rows[int(values[0])] = dict(zip(names, values))
+    steps = sorted(rows)
+    if not steps:
+        return {}
+    keys = rows[steps[0]].keys()
+    return {k: np.array([rows[s].get(k, np.nan) for s in steps]) for k in keys}
+
+
+# --------------------------------------------------------------------------- the bed
+
+
+def kinetic_energy_star(setup: LammpsSetup, cols: dict) -> float:
+    """KE* of dumped particles: (sum 1/2 m v^2 + 1/2 (2/5 m r^2) w^2) / (N m_mean g d_mean)."""
+    n = len(cols["id"])
+    if n == 0:
+        return 0.0
+    rho = np.array([setup.scene.materials[setup.material_names[int(t) - 1]].density for t in cols["type"]])
+    r = cols["radius"]
+    m = 4.0 / 3.0 * np.pi * r ** 3 * rho
+    v2 = cols["vx"] ** 2 + cols["vy"] ** 2 + cols["vz"] ** 2
+    w2 = cols["omegax"] ** 2 + cols["omegay"] ** 2 + cols["omegaz"] ** 2
+    ke = np.sum(0.5 * m * v2 + 0.5 * 0.4 * m * r ** 2 * w2)
+    return float(ke / (n * setup.ke_scale))
+
+
+def geometric_contacts(bed: Bed, setup: LammpsSetup):
+    """(pairs (M, 2), overlaps (M,), elastic normal forces (M,)) of a bed from its geometry:
+    sphere pairs with d < r_i + r_j (periodic images in x, y for a periodic box) and wall
+    contacts (floor z < r; side walls of a walled box)."""
+    from scipy.spatial import cKDTree
+
+    pos, r = bed.positions, bed.radii
+    n = bed.n
+    if n == 0:
+        return np.zeros((0, 2), int), np.zeros(0), np.zeros(0)
+    L = bed.box_lengths
+    height = max(L[2], float(np.max(pos[:, 2] + r)) + 1.0)
+    boxsize = np.array([L[0] if bed.periodic[0] else 10 * height + 10 * L[0],
+                        L[1] if bed.periodic[1] else 10 * height + 10 * L[1], 10 * height])
+    shifted = pos - bed.box_low
+    shifted[:, 2] = np.clip(shifted[:, 2], 0.0, None)
+    for ax in range(2):
+        if not bed.periodic[ax]:
+            shifted[:, ax] = np.clip(shifted[:, ax], 0.0, None)
+    shifted = np.mod(shifted, boxsize)
+    tree = cKDTree(shifted, boxsize=boxsize)
+    cand = tree.query_pairs(2.0 * float(r.max()), output_type="ndarray")
+    i, j = cand[:, 0], cand[:, 1]
+    d = pos[j] - pos[i]
+    for ax in range(3):
+        if bed.periodic[ax]:
+            d[:, ax] -= L[ax] * np.round(d[:, ax] / L[ax])
+    overlap = r[i] + r[j] - np.linalg.norm(d, axis=1)
+    touch = overlap > 0
+    pairs = [np.stack([i[touch], j[touch]], 1)]
+    overlaps = [overlap[touch]]
+    types = bed.material_ids
+    kn_pair = np.array([setup.pair_coeffs[tuple(sorted((int(a) + 1, int(b) + 1)))].kn
+                        for a, b in zip(types[i[touch]], types[j[touch]])]).reshape(-1)
+    r_eff = r[i[touch]] * r[j[touch]] / (r[i[touch]] + r[j[touch]])
+    forces = [kn_pair * np.sqrt(r_eff) * overlap[touch] ** 1.5]
+    walls = [(FLOOR, 2, 0.0, 1)]
+    if not bed.periodic[0]:
+        walls += [(X_LOW, 0, 0.0, 1), (X_HIGH, 0, L[0], -1), (Y_LOW, 1, 0.0, 1), (Y_HIGH, 1, L[1], -1)]
+    for code, ax, plane, sign in walls:
+        ov = r - sign * (pos[:, ax] - plane)
+        k = np.flatnonzero(ov > 0)
+        if len(k):
+            kn_wall = np.array([setup.wall_coeffs[int(t) + 1].kn for t in types[k]])
+            pairs.append(np.stack([k, np.full(len(k), code)], 1))
+            overlaps.append(ov[k])
+            forces.append(kn_wall * np.sqrt(r[k]) * ov[k] ** 1.5)
+    return (np.concatenate(pairs).astype(int).reshape(-1, 2), np.concatenate(overlaps), np.concatenate(forces))
+
+
+def _markers(text: str, name: str) -> list:
+    return [dict(kv.split("=") for kv in m.group(1).split()) for m in re.finditer(rf"^{name} (.*)$", text, re.M)]
+
+
+def deposit(scene: Scene, folder, pair: str = "granular_tsuji", seed: int = None,
+            insertion_velocity: str = "scene", timeout: float = None) -> Bed:
+    """Deposit ``scene`` with LAMMPS in ``folder`` (input, log, dump stay there) and return the
+    bed (engine "lammps", status "settled" or "not settled").  ``seed`` overrides scene.seed."""
+    if seed is not None:
+        scene = scene.with_overrides({"seed": int(seed)})
+    setup = lammps_setup(scene, pair, insertion_velocity)
+    folder = os.fspath(folder)
+    os.makedirs(folder, exist_ok=True)
+    for stale in (DUMP_NAME, LOG_NAME):
+        if os.path.exists(os.path.join(folder, stale)):
+            os.remove(os.path.join(folder, stale))
+    input_path = os.path.join(folder, INPUT_NAME)
+    atomic_write(input_path, input_script(setup))
+    result = run_lammps(input_path, folder, timeout=timeout, threads=scene.checks.threads)
+    log = result["log"]
+    short = _markers(log, "YADELIB_SHORT_INSERTION")
+    if short:
+        s = short[0]
+        raise LammpsError(f"fix pour placed only {s['atoms']} of {s['expected']} particles by group {s['group']} "
+                          f"(LAMMPS: {'; '.join(re.findall(r'WARNING: Less insertions.*', log)[:1]) or 'no room'}): "
+                          "the insertion volume is too crowded; raise insertion.max_attempts, enlarge the volume "
+                          "or lower insertion.group_size")
+    counts = [int(m.group(1)) for m in re.finditer(r"^Particle insertion: +(\d+) every", log, re.M)]
+    expected_counts = [f.count for g in setup.groups for f in g]
+    if counts[: len(expected_counts)] != expected_counts[: len(counts)]:
+        raise LammpsError(f"fix pour planned {counts} particles per insertion where the input asked {expected_counts}")
+    end = _markers(log, "YADELIB_END")
+    if not end:
+        raise LammpsError(f"LAMMPS ended without writing the bed ({folder}/{LOG_NAME})")
+    cols = read_dump(os.path.join(folder, DUMP_NAME))
+    steps = int(end[-1]["step"])
+    ke_star = kinetic_energy_star(setup, cols)
+    n = len(cols["id"])
+    ids = cols["id"].astype(int)
+    settled = n == setup.n_particles and ke_star < scene.stopping.ke_threshold and steps < setup.n_max
+    inserted = _markers(log, "YADELIB_INSERTED")
+    ins_steps = [int(mm["step"]) for mm in inserted] + [steps]
+    particle_steps = sum(int(mm["atoms"]) * (ins_steps[g + 1] - ins_steps[g] + 1) for g, mm in enumerate(inserted))
+    thermo = read_thermo(log)
+    history = {}
+    if thermo:
+        history = {"time": thermo["Time"], "ke_star": thermo["v_ke_star"], "n_inserted": thermo["Atoms"],
+                   "step": thermo["Step"]}
+    m = re.search(r"Total wall time: (\d+):(\d+):(\d+)", log)
+    provenance = {
+        "engine": "lammps", "lammps_version": lammps_version(), "lammps_executable": shutil.which(LMP),
+        "pair": pair, "insertion_velocity": insertion_velocity, "seed": scene.seed, "dt": setup.dt,
+        "steps": steps, "simulated_time_s": steps * setup.dt,
+        "wall_time_s": result["wall_time_s"],
+        "lammps_wall_time_s": (int(m.group(1)) * 3600 + int(m.group(2)) * 60 + int(m.group(3))) if m else None,
+        "particle_steps": particle_steps,
+        "particle_steps_per_s": particle_steps / result["wall_time_s"] if result["wall_time_s"] > 0 else None,
+        "ke_star_final": ke_star, "n_requested": setup.n_particles, "n_groups": len(setup.groups),
+        "insertion_steps": [int(mm["step"]) for mm in inserted],
+        "run_folder": os.path.abspath(folder), "input": INPUT_NAME, "scene_identity": scene.identity(),
+        "contact": {f"{i}-{j}": vars(c) for (i, j), c in setup.pair_coeffs.items()}
+        | {f"{t}-wall": vars(c) for t, c in setup.wall_coeffs.items()},
+    }
+    bed = bed_from_scene_box(scene, np.stack([cols["x"], cols["y"], cols["z"]], 1), cols["radius"],
+                             material_ids=cols["type"].astype(int) - 1, particle_ids=ids,
+                             velocities=np.stack([cols["vx"], cols["vy"], cols["vz"]], 1),
+                             angular_velocities=np.stack([cols["omegax"], cols["omegay"], cols["omegaz"]], 1),
+                             status="settled" if settled else "not settled", engine="lammps",
+                             provenance=provenance, history=history).wrapped()
+    pairs, overlaps, forces = geometric_contacts(bed, setup)
+    return bed.replace(contact_pairs=pairs, contact_overlaps=overlaps, contact_normal_forces=forces)
