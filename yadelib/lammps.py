@@ -795,3 +795,79 @@ def deposit(scene: Scene, folder, pair: str = "granular_tsuji", seed: int = None
                              provenance=provenance, history=history).wrapped()
     pairs, overlaps, forces = geometric_contacts(bed, setup)
     return bed.replace(contact_pairs=pairs, contact_overlaps=overlaps, contact_normal_forces=forces)
+
+
+# --------------------------------------------------------------------------- two-body checks
+
+
+def collision(scene: Scene, pair: str = "granular_tsuji", speed: float = None, diameter: float = None,
+              target: str = "particle", dt: float = None, folder=None, material: str = None,
+              pair_coeff: str = None) -> dict:
+    """A head-on impact in LAMMPS with the parameters ``deposit`` uses: two equal spheres of
+    ``material`` (default: the first powder component's) and ``diameter`` (default: its number
+    mean) meeting at relative speed ``speed`` (default ``contact.reference_speed``), or one
+    sphere hitting the floor (``target="wall"``), without gravity.  ``pair_coeff`` replaces
+    the granular coefficients (e.g. a 'hertz/material ...' string) for checks.
+
+    Returns {"restitution": -v_after/v_before, "contact_time" [s], "max_overlap" [m],
+    "dt" [s], "parameters": ContactParameters}."""
+    if target not in ("particle", "wall"):
+        raise ValueError(f"target must be 'particle' or 'wall', got {target!r}")
+    if pair not in PAIRS:
+        raise ValueError(f"pair must be one of {', '.join(PAIRS)}, got {pair!r}")
+    mat = material or scene.powder.components[0].material
+    m = scene.materials[mat]
+    d = diameter if diameter is not None else 2.0 * _mean_radius(scene, mat)
+    v = speed if speed is not None else contact.reference_speed(scene)
+    dt = dt if dt is not None else contact.scene_time_step(scene)
+    params = contact_parameters(scene, mat, None if target == "wall" else mat, pair)
+    r = d / 2.0
+    mass = contact.sphere_mass(r, m.density)
+    m_eff, r_eff = (mass, r) if target == "wall" else (mass / 2.0, r / 2.0)
+    E_eff = 3.0 / 4.0 * params.kn
+    t_c = contact.hertz_contact_time(m_eff, r_eff, E_eff, v)
+    gap = 2.0 * v * dt
+    n_steps = int(math.ceil((gap / v + 2.5 * t_c) / dt)) + 10
+    if pair == "granular_tsuji":
+        law = pair_coeff or params.granular_args()
+        style = ["pair_style granular", f"pair_coeff * * {law}"]
+        wall = f"granular {law}"
+    else:
+        style = [f"pair_style gran/hertz/history {params.hertz_history_args()}", "pair_coeff * *"]
+        wall = f"hertz/history {params.hertz_history_args()}"
+    L = 20.0 * d
+    lines = ["units si", "atom_style sphere", "atom_modify map array", "comm_modify vel yes"]
+    if target == "particle":
+        lines += ["boundary f f f", f"region box block {_g(-L)} {_g(L)} {_g(-L)} {_g(L)} {_g(-L)} {_g(L)} units box",
+                  "create_box 1 box", *style,
+                  f"create_atoms 1 single {_g(-(r + gap / 2))} 0 0 units box",
+                  f"create_atoms 1 single {_g(r + gap / 2)} 0 0 units box",
+                  f"set atom * diameter {_g(d)}", f"set atom * density {_g(m.density)}",
+                  "velocity all set 0 0 0 units box", f"set atom 1 vx {_g(v / 2)}", f"set atom 2 vx {_g(-v / 2)}",
+                  f"variable overlap equal {_g(d)}-(x[2]-x[1])", "variable v_rel equal vx[2]-vx[1]"]
+    else:
+        lines += ["boundary p p f", f"region box block {_g(-L)} {_g(L)} {_g(-L)} {_g(L)} 0 {_g(L)} units box",
+                  "create_box 1 box", *style, f"fix floor all wall/gran {wall} zplane 0 NULL",
+                  f"create_atoms 1 single 0 0 {_g(r + gap)} units box",
+                  f"set atom * diameter {_g(d)}", f"set atom * density {_g(m.density)}",
+                  f"velocity all set 0 0 {_g(-v)} units box",
+                  f"variable overlap equal {_g(r)}-z[1]", "variable v_rel equal -vz[1]"]
+    lines += ["fix integrate all nve/sphere", f"neighbor {_g(0.2 * r)} bin", "neigh_modify delay 0 every 1 check yes",
+              f"timestep {_g(dt)}", "thermo_style custom step v_overlap v_v_rel",
+              "thermo_modify format float %.17g", "thermo 1", f"run {n_steps}"]
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        where = os.fspath(folder) if folder is not None else tmp
+        os.makedirs(where, exist_ok=True)
+        path = os.path.join(where, "in.collision")
+        atomic_write(path, "\n".join(lines) + "\n")
+        result = run_lammps(path, where)
+    th = read_thermo(result["log"])
+    overlap, v_rel = th["v_overlap"], th["v_v_rel"]
+    touching = overlap > 0
+    if not touching.any() or touching[-1]:
+        raise LammpsError(f"the collision did not {'start' if not touching.any() else 'end'} within {n_steps} steps")
+    return {"restitution": float(-v_rel[-1] / v_rel[0]), "contact_time": float(touching.sum() * dt),
+            "max_overlap": float(overlap.max()), "dt": dt, "parameters": params, "hertz_contact_time": t_c,
+            "hertz_max_overlap": contact.hertz_max_overlap(m_eff, r_eff, E_eff, v)}
