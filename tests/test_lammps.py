@@ -4,7 +4,6 @@ LAMMPS, a small deposition read back into a Bed, the insertion rule, and clear e
 Runs Debian's ``lmp`` (29 Sep 2021).  Tolerances: restitution within 1 % of the asked value
 at the scene's time step; elastic impacts within 0.5 % of Hertz theory."""
 import math
-import os
 
 import numpy as np
 import pytest
@@ -248,3 +247,13 @@ def test_a_crowded_insertion_volume_is_reported_with_lammps_warning(reference, t
                                                 "insertion.max_attempts": 5}))
     with pytest.raises(lammps.LammpsError, match="fix pour placed only .* Less insertions than requested"):
         lammps.deposit(s, tmp_path)
+
+
+def test_the_lammps_module_imports_without_yade():
+    import subprocess
+    import sys
+
+    code = "import sys; import yadelib.lammps; assert 'yade' not in sys.modules and 'yadelib.engine' not in sys.modules"
+    from conftest import ROOT
+
+    subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True)

@@ -46,12 +46,13 @@ so YADE and LAMMPS read one source)::
     pair_style gran/hertz/history kn kt gamma_n gamma_t mu 1  (and fix wall/gran hertz/history)
       F = sqrt(R_e delta) [(kn delta - m* gamma_n v_n) n - (kt s_t + m* gamma_t v_t)]
     kn = 4/3 E*, kt = 8 G* (as above; beta_Kn, beta_Kt of eq. 3.2-3.3), one global set, so
-    every particle material must have the same E, nu, e, mu (else ConfigError).
+    the powder must be of one material (else ConfigError); the walls get their own set.
     gamma_n [1/(m s)]: this damping scales as m* sqrt(delta), so e depends on size and speed:
       x'' = -x^1.5 - b x^0.5 x',  b = gamma_n sqrt(R_e X) X / v,  X = (m* v^2 / (kn sqrt R_e))^(2/5);
       gamma_n is set so that e = the scene's restitution for two mean particles (wall: one
-      mean particle on the plane) at contact.reference_speed. No limit_damping (the seed's
-      LAMMPS had none; the force may turn attractive at the end of a contact, as in the ODE).
+      mean particle on the plane) at contact.reference_speed. No limit_damping (the classic
+      style as the seed used it; the force may turn attractive at the end of a contact, as in
+      the ODE).
     gamma_t = xgammat gamma_n (same ratio as above).
 
 Insertion (seed Fig. 3.3): the groups of ``insertion.group_size`` are dropped into the block
@@ -364,22 +365,10 @@ def lammps_setup(scene: Scene, pair: str = "granular_tsuji", insertion_velocity:
                               "must be 'discrete' for LAMMPS (fix pour inserts size classes); "
                               "give the PSD as a table of diameters and fractions")
     powder_materials = sorted({c.material for c in scene.powder.components})
-    for name in powder_materials:
-        e = contact.pair_restitution(scene.materials[name], scene.wall_material)
-        for other in powder_materials + [None]:
-            ee = e if other is None else contact.pair_restitution(scene.materials[name], scene.materials[other])
-            if pair == "granular_tsuji" and ee < TSUJI_MIN_RESTITUTION:
-                raise ConfigError(f"materials.{name}.restitution", scene.materials[name].restitution,
-                                  f"must be >= {TSUJI_MIN_RESTITUTION:.4f} with LAMMPS damping tsuji "
-                                  "(its polynomial cannot damp more)")
-    if pair == "hertz_history":
-        props = {(m.youngs_modulus, m.poisson_ratio, m.restitution, m.friction)
-                 for m in (scene.materials[n] for n in powder_materials)}
-        if len(props) > 1:
-            raise ConfigError("powder.components", powder_materials,
-                              "gran/hertz/history has one global set of coefficients: all powder materials must "
-                              "have the same youngs_modulus, poisson_ratio, restitution and friction "
-                              "(use pair='granular_tsuji' for mixtures)")
+    if pair == "hertz_history" and len(powder_materials) > 1:
+        raise ConfigError("powder.components", powder_materials,
+                          "gran/hertz/history has one global set of coefficients (and one gamma_n): the powder "
+                          "must be of one material (use pair='granular_tsuji' for mixtures)")
 
     dt = contact.scene_time_step(scene)
     r_min = min(psd.diameter_bounds(c.size_distribution)[0] for c in scene.powder.components) / 2
@@ -414,11 +403,17 @@ def lammps_setup(scene: Scene, pair: str = "granular_tsuji", insertion_velocity:
         groups.append(fixes)
 
     names = scene.material_names
-    pair_coeffs = {}
-    for i, a in enumerate(names):
-        for j in range(i, len(names)):
-            pair_coeffs[(i + 1, j + 1)] = contact_parameters(scene, a, names[j], pair)
-    wall_coeffs = {scene.material_index(n) + 1: contact_parameters(scene, n, None, pair) for n in powder_materials}
+
+    def params(a, b):
+        try:
+            return contact_parameters(scene, a, b, pair)
+        except ValueError as exc:  # a restitution LAMMPS' damping tsuji cannot reach
+            worst = min((a, b or box.wall_material), key=lambda n: scene.materials[n].restitution)
+            raise ConfigError(f"materials.{worst}.restitution", scene.materials[worst].restitution,
+                              f"must be >= {TSUJI_MIN_RESTITUTION:.4f} with LAMMPS damping tsuji ({exc})") from None
+
+    pair_coeffs = {(i + 1, j + 1): params(a, names[j]) for i, a in enumerate(names) for j in range(i, len(names))}
+    wall_coeffs = {scene.material_index(n) + 1: params(n, None) for n in powder_materials}
 
     inset = r_max if box.kind == "walled" else 0.0
     insertion_box = (inset, box.length_x - inset, inset, box.length_y - inset, ins.z_bottom, ins.z_top)
@@ -479,7 +474,8 @@ def input_script(setup: LammpsSetup) -> str:
         for (i, j), c in setup.pair_coeffs.items():
             add(f"pair_coeff      {i} {j} {c.granular_args()}    # e = {c.restitution:g} -> tsuji input {c.tsuji_input:.6f}")
     else:
-        (c,) = {setup.pair_coeffs[(t, t)] for t in setup.wall_coeffs}  # one global set (checked)
+        (t,) = setup.wall_coeffs  # one powder material (checked)
+        c = setup.pair_coeffs[(t, t)]
         add(f"pair_style      gran/hertz/history {c.hertz_history_args()}    # gamma_n for e = {c.restitution:g} "
             f"at {contact.reference_speed(s):.4g} m/s, R_e = {c.r_eff:.4g} m")
         add("pair_coeff      * *")
@@ -572,7 +568,7 @@ def lammps_version() -> str:
     if exe is None:
         raise LammpsError(f"LAMMPS executable '{LMP}' not found on PATH (Debian package 'lammps'; tools/setup.sh)")
     out = subprocess.run([exe, "-h"], capture_output=True, text=True, timeout=60).stdout
-    m = re.search(r"Simulator - (.+)$", out.splitlines()[1] if len(out.splitlines()) > 1 else out, re.M)
+    m = re.search(r"Simulator - (.+)$", out, re.M)
     return m.group(1).strip() if m else "unknown"
 
 

@@ -1,0 +1,52 @@
+"""Deposit a scene with LAMMPS (the reference setup of issue 6) and save the bed.
+
+    /usr/bin/python3 experiments/lammps_deposit.py --scene experiments/scenes/reference.toml \
+        --out results/lammps/reference_s1 [--pair granular_tsuji|hertz_history] [--seed N]
+        [--insertion-velocity scene|pour]
+
+Writes DIR/bed.npz and DIR/bed.json (yadelib.bed.Bed, engine "lammps"), DIR/scene.toml (the
+scene as run, seed included) and DIR/lammps/ (in.deposit, log.lammps, bed.dump, screen.txt).
+How each LAMMPS parameter follows from the scene: yadelib/lammps.py.
+"""
+import argparse
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+from yadelib import lammps  # noqa: E402
+from yadelib.config import ConfigError, load_scene, save_scene  # noqa: E402
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scene", required=True, help="scene TOML file")
+    ap.add_argument("--out", required=True, help="output folder")
+    ap.add_argument("--pair", default="granular_tsuji", choices=lammps.PAIRS,
+                    help="granular_tsuji: Tsuji damping as YADE (e independent of size and speed); "
+                         "hertz_history: the seed's gran/hertz/history, gamma_n for e at the reference impact")
+    ap.add_argument("--seed", type=int, default=None, help="overrides the scene's seed")
+    ap.add_argument("--insertion-velocity", default="scene", choices=lammps.INSERTION_VELOCITIES,
+                    help="scene: insertion.velocity (as YADE); pour: fix pour's fall speed from z_top")
+    ap.add_argument("--timeout", type=float, default=None, help="seconds before LAMMPS is stopped")
+    args = ap.parse_args(argv)
+    try:
+        scene = load_scene(args.scene)
+        if args.seed is not None:
+            scene = scene.with_overrides({"seed": args.seed})
+        bed = lammps.deposit(scene, os.path.join(args.out, "lammps"), pair=args.pair,
+                             insertion_velocity=args.insertion_velocity, timeout=args.timeout)
+    except (ConfigError, ValueError, lammps.LammpsError) as exc:
+        print(f"lammps_deposit: {exc}", file=sys.stderr)
+        return 2
+    save_scene(scene, os.path.join(args.out, "scene.toml"))
+    path = bed.save(os.path.join(args.out, "bed.npz"))
+    p = bed.provenance
+    print(f"{bed.status}: {bed.n} particles, bed top {bed.top * 1e6:.1f} um, {p['steps']} steps "
+          f"({p['simulated_time_s']:.4f} s simulated) in {p['wall_time_s']:.1f} s wall "
+          f"({p['particle_steps_per_s']:.3g} particle-steps/s), LAMMPS {p['lammps_version']}, pair {args.pair} -> {path}")
+    return 0 if bed.status == "settled" else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
