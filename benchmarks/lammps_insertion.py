@@ -37,10 +37,9 @@ def main(argv=None):
     g = scene.gravity
     print(f"# LAMMPS {lammps.lammps_version()}, scene '{scene.name}' ({lammps.target_particle_count(scene)} particles, "
           f"insertion {ins.z_bottom * 1e6:.0f}-{ins.z_top * 1e6:.0f} um)\n")
-    print(f"Kinetic energy at insertion per unit mass: 'scene' 0; 'pour' g (z_top - h), mean over uniform h "
-          f"g (z_top - z_bottom)/2 = {g * (ins.z_top - ins.z_bottom) / 2:.3g} J/kg, i.e. as if every particle fell "
-          f"from z_top: speed at z_bottom {np.sqrt(2 * g * (ins.z_top - ins.z_bottom)):.3f} m/s instead of "
-          f"0 to that.\n")
+    print(f"Kinetic energy at insertion per unit mass: 'scene' 0; 'pour' g (z_top - h), {g * (ins.z_top - ins.z_bottom) / 2:.3g} "
+          f"J/kg on average over uniform heights h: every particle moves as if dropped from z_top, so all reach "
+          f"z_bottom at {np.sqrt(2 * g * (ins.z_top - ins.z_bottom)):.3f} m/s ('scene': from 0 to that, by height).\n")
     print("| pair | mode | seed | status | t_settle [s] | steps | wall [s] | particle-steps/s | top [um] | z_cm [um] | Z |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     rows = {}

@@ -15,8 +15,10 @@ so YADE and LAMMPS read one source)::
   fix gravity                 scene.gravity, -z
   create_box types            one atom type per scene material (type = material_index + 1)
   fix pour dens               material density
-  fix pour diam one           one fix per (material, size class) per group; counts from
-                              psd.powder_particles over all N particles, then cut into groups
+  fix pour diam one           one fix per (slab, material, size class) per group; the class
+                              counts from psd.powder_particles over all N particles (as for
+                              YADE), cut into groups in order, each group shared equally
+                              among the slabs of the insertion volume
   fix wall/gran               floor zplane 0 (walled box: also xplane 0 Lx, yplane 0 Ly),
                               one fix per material group with that material's pair values
                               against box.wall_material (sphere-plane: R_e = R, m* = m)
@@ -63,16 +65,21 @@ entirely below z_bottom).  ``fix pour`` details that matter:
 * Its count per insertion is int(vol_fraction V / V_particle) with V = dx max(dy, 1) dz: it
   clamps dy to >= 1 (for quasi-2d runs), which in SI makes V absurdly large and makes it try
   to insert everything at once.  We give each fix ``vol`` = (n + 1/2) V_particle / V with that
-  same clamped V, so the count per insertion is exactly the group's n (checked in the log).
+  same clamped V, so the count per insertion is exactly that fix's n (checked in the log).
 * A fix with particles left re-inserts on every new ``run``; each of ours inserts its whole
   count on its first step and is removed right after (``unfix``), so later runs insert nothing.
-* It places centres at heights h = z_top - u^2 (z_top - z_bottom), u uniform (more near the
-  top: mean z_top - (z_top - z_bottom)/3), random x, y; re-draws x, y on overlap with any
-  particle in or near the volume (``insertion.max_attempts`` per particle).
-* It gives v_z = -sqrt(v0^2 + 2 g (z_top - h)) (v0 = 0 unless ``vel``): the speed of a fall
-  from the top of the volume.  ``insertion_velocity="scene"`` (default) sets the new particles'
+* It places centres at heights h = z_top - u^2 (z_top - z_bottom), u uniform: the density
+  diverges at the top (a third of a group lands in the top tenth), so a whole group put in
+  at once cannot find room there.  We cut the volume into ceil(dz / d_max) horizontal slabs
+  with one fix each and equal shares of the group: heights are then uniform over the volume
+  as in YADE, up to that lean within each slab.  x, y are random; on overlap with any
+  particle in or near the slab it re-draws x, y (``insertion.max_attempts`` per particle),
+  and a group it cannot place stops the run with an error.
+* It gives v_z = -sqrt(v0^2 + 2 g (top - h)) (v0 from ``vel``, top = the slab's): the speed
+  of a fall from the top of its region.  ``insertion_velocity="scene"`` (default) sets the new particles'
   velocity to ``insertion.velocity`` (Table 3.1: 0) after that first step, as YADE inserts
-  them; ``"pour"`` keeps fix pour's fall speed (the seed's practice) with v0 = insertion.velocity.
+  them; ``"pour"`` keeps fix pour's fall speed (the seed's practice), with each slab's v0 set so
+  that it is the speed of a fall from z_top starting at ``insertion.velocity``.
   The one step each particle moves with the pour speed is <= sqrt(2 g dz) dt (~4e-8 m here).
 * ``atom_modify map array`` crashes with fix pour; we never set it.
 
@@ -80,6 +87,14 @@ Settling (the rule of ``Stopping``): after the last group has left the insertion
 that particles put at rest in the air do not count as settled), ``fix halt`` checks
 KE* = (KE_trans + KE_rot) / (N m_mean g d_mean) every ``check_interval`` and ends the run below
 ``ke_threshold``; ``max_time`` of simulated time ends it as "not settled".
+
+Differences from the YADE side that remain (granular_tsuji): the floor is a true plane here
+(R_e = R, m* = m; YADE's Box contact uses a smaller effective radius, slightly softer);
+LAMMPS applies Coulomb's limit to spring + dashpot and keeps tangential damping while
+sliding (YADE limits the spring only and drops the dashpot while sliding); within each slab
+fix pour's heights lean to the slab top (mean +dz_slab/6 above uniform, dz_slab <= d_max);
+fix halt checks only every check_interval, so "auto" intervals and the settling time are
+resolved to one check_interval.
 
 Output: ``write_dump`` of id type x y z radius v omega with ``format float %.17g`` (exact
 doubles; the default precision hides micrometre overlaps), read into a :class:`Bed`
@@ -690,6 +705,7 @@ def geometric_contacts(bed: Bed, setup: LammpsSetup):
         if not bed.periodic[ax]:
             shifted[:, ax] = np.clip(shifted[:, ax], 0.0, None)
     shifted = np.mod(shifted, boxsize)
+    shifted[shifted >= boxsize] = 0.0  # np.mod of a tiny negative number can round up to the period
     tree = cKDTree(shifted, boxsize=boxsize)
     cand = tree.query_pairs(2.0 * float(r.max()), output_type="ndarray")
     i, j = cand[:, 0], cand[:, 1]
