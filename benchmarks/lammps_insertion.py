@@ -18,7 +18,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from yadelib import lammps  # noqa: E402
+from yadelib import insertion, lammps  # noqa: E402
 from yadelib.config import load_scene  # noqa: E402
 
 HERE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -35,7 +35,7 @@ def main(argv=None):
     scene = load_scene(args.scene)
     ins = scene.insertion
     g = scene.gravity
-    print(f"# LAMMPS {lammps.lammps_version()}, scene '{scene.name}' ({lammps.target_particle_count(scene)} particles, "
+    print(f"# LAMMPS {lammps.lammps_version()}, scene '{scene.name}' ({insertion.target_particle_count(scene)} particles, "
           f"insertion {ins.z_bottom * 1e6:.0f}-{ins.z_top * 1e6:.0f} um)\n")
     print(f"Kinetic energy at insertion per unit mass: 'scene' 0; 'pour' g (z_top - h), {g * (ins.z_top - ins.z_bottom) / 2:.3g} "
           f"J/kg on average over uniform heights h: every particle moves as if dropped from z_top, so all reach "

@@ -6,7 +6,7 @@ Prints (markdown) the calibration numbers (alpha, tsuji input, gamma_n), then th
 of ``granular_tsuji`` (calibrated; and uncalibrated: e given to LAMMPS as is) and of
 ``hertz_history`` across diameters 35-65 um and impact speeds 0.01-0.3 m/s, particle-particle
 and particle-floor, at the scene's time step (and at dt/4 for the convergence), next to the
-ODE prediction (yadelib.lammps.damped_hertz_restitution).  Takes about a minute.
+ODE prediction (yadelib.contact.damped_hertz_restitution).  Takes about a minute.
 """
 import argparse
 import os

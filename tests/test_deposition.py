@@ -99,8 +99,9 @@ def test_contact_list_is_consistent_with_the_geometry(settled):
         d[:, ax] -= bed.box_lengths[ax] * np.round(d[:, ax] / bed.box_lengths[ax])
     geometric = bed.radii[i] + bed.radii[j] - np.linalg.norm(d, axis=1)
     # YADE's overlap is from the last geometry update, one position update before the read-out:
-    # they differ by about v dt (< 0.1 nm in a settled bed), against overlaps of ~10 nm
-    np.testing.assert_allclose(bed.contact_overlaps[sphere], geometric, rtol=0, atol=1e-10)
+    # they may differ by the relative displacement of one step, |v_i - v_j| dt (< 1 nm here)
+    lag = np.linalg.norm(bed.velocities[i] - bed.velocities[j], axis=1) * bed.provenance["dt_s"]
+    assert np.all(np.abs(bed.contact_overlaps[sphere] - geometric) <= lag + 1e-13)
 
 
 def test_saved_bed_loads_where_yade_cannot_be_imported(settled):

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from yadelib import contact, lammps, psd
+from yadelib import contact, insertion, lammps, psd
 from yadelib.bed import FLOOR, Bed
 from yadelib.config import ConfigError
 
@@ -47,11 +47,6 @@ def test_tsuji_input_maps_through_lammps_polynomial_to_the_asked_restitution(e):
     assert abs(contact.tsuji_restitution(lammps.lammps_tsuji_alpha(e)) - e) > 0.01
 
 
-def test_quarter_power_ode_is_the_tsuji_ode_of_yadelib_contact():
-    for a in (0.05, 0.17, 0.6):
-        assert lammps.damped_hertz_restitution(a, 0.25, True) == pytest.approx(contact.tsuji_restitution(a), abs=1e-9)
-
-
 def test_hertz_history_gamma_inverts_its_ode_and_e_depends_on_size_and_speed():
     kn, rho = 4 / 3 * 1.0e6, 1010.0
     r = 25e-6
@@ -74,7 +69,7 @@ def test_pour_volume_fraction_gives_the_exact_count_through_lammps_truncation():
 
 def test_target_count_from_a_bed_height(reference):
     s = reference.with_overrides({"insertion.target_kind": "bed_height", "insertion.target_value": 300e-6})
-    n = lammps.target_particle_count(s)
+    n = insertion.target_particle_count(s)
     v = psd.mixture_mean_particle_volume(s.powder)
     assert n * v == pytest.approx(500e-6 * 500e-6 * 300e-6 * 0.58, rel=1e-3)
 

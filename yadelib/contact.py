@@ -80,26 +80,36 @@ def hertz_max_overlap(m_eff, R_eff, E_eff, speed):
 # --------------------------------------------------------------------------- restitution
 
 
-def tsuji_restitution(a: float) -> float:
-    """Restitution of x'' = -x^(3/2) - a x^(1/4) x' (x >= 0, force never attractive),
-    x(0) = 0, x'(0) = 1: the dimensionless Hertz impact with Tsuji damping.
-    For YADE's Mindlin law with ``betan = beta``: a = 2 beta sqrt(3/2)."""
-    if a == 0:
+def damped_hertz_restitution(b: float, exponent: float, limit_damping: bool) -> float:
+    """Restitution of the dimensionless Hertz impact x'' = -x^1.5 - b x^exponent x',
+    x(0) = 0, x'(0) = 1 (x the overlap over its scale, t over the impact time scale).
+    exponent 0.25: Tsuji damping (YADE's Mindlin with betan, LAMMPS ``damping tsuji``);
+    exponent 0.5: LAMMPS ``gran/hertz/history`` (seed eq. 3.2).  ``limit_damping``: the
+    force is never attractive (YADE; LAMMPS ``limit_damping``)."""
+    if b == 0:
         return 1.0
 
     def rhs(t, y):
         x, v = y
         xp = max(x, 0.0)
-        return [v, min(-xp ** 1.5 - a * xp ** 0.25 * v, 0.0)]
+        acc = -xp ** 1.5 - b * xp ** exponent * v
+        return [v, min(acc, 0.0) if limit_damping else acc]
 
     def separated(t, y):
         return y[0] if t > 1e-9 else 1.0
 
     separated.terminal, separated.direction = True, -1
-    sol = solve_ivp(rhs, (0.0, 100.0), [0.0, 1.0], events=separated, rtol=1e-10, atol=1e-13, max_step=0.01)
+    sol = solve_ivp(rhs, (0.0, 200.0), [0.0, 1.0], events=separated, rtol=1e-10, atol=1e-13, max_step=0.01)
     if len(sol.y_events[0]) == 0:  # so overdamped that it has not come apart: e -> 0
         return 0.0
     return float(-sol.y_events[0][0][1])
+
+
+def tsuji_restitution(a: float) -> float:
+    """Restitution of x'' = -x^(3/2) - a x^(1/4) x' with the force never attractive: the
+    dimensionless Hertz impact with Tsuji damping.  For YADE's Mindlin law with
+    ``betan = beta``: a = 2 beta sqrt(3/2)."""
+    return damped_hertz_restitution(a, 0.25, True)
 
 
 @functools.lru_cache(maxsize=256)

@@ -17,8 +17,10 @@ to the fractions up to rounding), and then repeats:
   ``unstable``;
 * record KE* = (translational + rotational KE) / (N m_mean g d_mean).
 
-The run is ``settled`` when all particles are in and KE* < ``stopping.ke_threshold`` at two
-successive checks (one check can catch a lone bouncing particle at its apex); after
+The run is ``settled`` when all particles are in, the last group has left the insertion volume
+(particles just put there at rest are not a settled bed) and KE* < ``stopping.ke_threshold`` at
+two successive checks (one check can catch a lone bouncing particle at its apex) -- the same
+rule as the LAMMPS setup (``yadelib.lammps``); after
 ``stopping.max_time`` of simulated time it ends as ``not settled``, its data saved.  Either
 way the bed (``yadelib.bed.Bed``, with provenance and history) is written atomically to
 ``out_dir/bed.npz`` (+ ``bed.json``).  With ``checkpoint_every`` [s of wall time] the run saves
@@ -41,7 +43,7 @@ from scipy.spatial import cKDTree
 from . import contact, psd
 from .config import ConfigError, scene_from_dict
 from .fileio import atomic_write
-from .insertion import check_group_fits, insertion_region, place_group
+from .insertion import check_group_fits, insertion_region, place_group, target_particle_count
 
 SETTLED, NOT_SETTLED, UNSTABLE, RUNNING = "settled", "not settled", "unstable", "running"
 SETTLE_CHECKS = 2
@@ -49,18 +51,6 @@ SETTLE_CHECKS = 2
 
 class UnstableRun(RuntimeError):
     """The simulation broke an invariant (NaN, particle out of the box, overlap, energy)."""
-
-
-def target_count(scene) -> int:
-    """Number of particles the insertion target asks for."""
-    ins = scene.insertion
-    v_mean = psd.mixture_mean_particle_volume(scene.powder)
-    if ins.target_kind == "particles":
-        return int(ins.target_value)
-    if ins.target_kind == "solid_volume":
-        return max(1, int(round(ins.target_value / v_mean)))
-    area = scene.box.length_x * scene.box.length_y
-    return max(1, int(round(ins.target_value * area * ins.assumed_packing_fraction / v_mean)))
 
 
 def git_commit() -> str:
@@ -82,11 +72,11 @@ def check_scene_runnable(scene):
     if not ins.follow_surface:
         # the bed must stay below the insertion volume: estimate its height at a loose packing
         phi = min(ins.assumed_packing_fraction, 0.5)
-        height = target_count(scene) * psd.mixture_mean_particle_volume(scene.powder) / (
+        height = target_particle_count(scene) * psd.mixture_mean_particle_volume(scene.powder) / (
             scene.box.length_x * scene.box.length_y * phi)
         if height + 2 * r_max > ins.z_bottom:
             raise ConfigError("insertion.z_bottom", ins.z_bottom,
-                              f"must lie above the bed: {target_count(scene)} particles make a bed about "
+                              f"must lie above the bed: {target_particle_count(scene)} particles make a bed about "
                               f"{height:.3g} m high (at packing fraction {phi}); raise z_bottom above "
                               f"{height + 2 * r_max:.3g} m or set insertion.follow_surface = true")
     if scene.box.kind == "walled":
@@ -116,7 +106,7 @@ class Deposition:
         self.checkpoint_every = checkpoint_every
         self.layer = layer
         self.rng = np.random.default_rng(scene.seed + 7919 * layer)
-        n = target_count(scene)
+        n = target_particle_count(scene)
         d, comp = psd.powder_particles(scene.powder, n, self.rng)
         self.radii = d / 2
         self.material_names = [scene.powder.components[k].material for k in comp]
@@ -227,11 +217,16 @@ class Deposition:
             return O.time >= self.next_insert_time - 0.5 * O.dt
         if not self.last_group:
             return True
-        zb = self.insertion_bottom() if ins.follow_surface else ins.z_bottom
-        if all(O.bodies[b].state.pos[2] + O.bodies[b].shape.radius < zb for b in self.last_group):
+        if self.last_group_has_left():
             return True
         # a group at rest inside the volume means the bed has grown into it: insert_group says so
         return all(O.bodies[b].state.vel.norm() < 1e-3 * math.sqrt(self.scene.gravity * self.r_max) for b in self.last_group)
+
+    def last_group_has_left(self) -> bool:
+        """Every particle of the last group is below the insertion volume."""
+        O = self.engine.O
+        zb = self.insertion_bottom() if self.scene.insertion.follow_surface else self.scene.insertion.z_bottom
+        return all(O.bodies[b].state.pos[2] + O.bodies[b].shape.radius < zb for b in self.last_group)
 
     # ------------------------------------------------------------------ invariants
     def check_invariants(self):
@@ -345,7 +340,7 @@ class Deposition:
                     self.log(f"[{scene.name}] inserted {self.n_inserted}/{self.n_total}  KE* {ke_star:.3e}  "
                              f"t {O.time - self.t0:.4f} s  {rate:.0f} steps/s  {rate * n_now:.3g} particle-steps/s")
                     last_print = time.time()
-                if not self.queue and ke_star < scene.stopping.ke_threshold:
+                if not self.queue and ke_star < scene.stopping.ke_threshold and self.last_group_has_left():
                     self.quiet_checks += 1
                     if self.quiet_checks >= SETTLE_CHECKS:
                         self.status = SETTLED

@@ -19,6 +19,21 @@ import numpy as np
 MAX_GROUP_FILL = 0.30
 
 
+def target_particle_count(scene) -> int:
+    """N of the scene's insertion target: a count, a solid volume / mean particle volume, or a
+    bed height h: Lx Ly h phi_assumed / mean particle volume."""
+    from . import psd
+
+    ins = scene.insertion
+    if ins.target_kind == "particles":
+        return int(ins.target_value)
+    v_mean = psd.mixture_mean_particle_volume(scene.powder)
+    if ins.target_kind == "solid_volume":
+        return max(1, int(round(ins.target_value / v_mean)))
+    return max(1, int(round(scene.box.length_x * scene.box.length_y * ins.target_value
+                            * ins.assumed_packing_fraction / v_mean)))
+
+
 def insertion_region(scene, z_bottom=None, r_max=0.0):
     """(low, high) corners [m] of the volume where centres may go: the box area (less r_max
     from side walls of a walled box) between z_bottom and z_bottom + thickness."""

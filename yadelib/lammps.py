@@ -113,13 +113,13 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from . import contact, psd
 from .bed import FLOOR, X_HIGH, X_LOW, Y_HIGH, Y_LOW, Bed, bed_from_scene_box
 from .config import ConfigError, Scene
 from .fileio import atomic_write
+from .insertion import target_particle_count
 
 LMP = os.environ.get("YADELIB_LMP", "lmp")
 PAIRS = ("granular_tsuji", "hertz_history")
@@ -168,30 +168,6 @@ def tsuji_input_restitution(restitution: float) -> float:
     return float(brentq(lambda c: lammps_tsuji_alpha(c) - alpha, 0.0, 1.0, xtol=1e-14))
 
 
-def damped_hertz_restitution(b: float, exponent: float, limit_damping: bool) -> float:
-    """Restitution of the dimensionless Hertz impact x'' = -x^1.5 - b x^exponent x',
-    x(0) = 0, x'(0) = 1.  exponent 0.25: Tsuji (YADE, LAMMPS damping tsuji);
-    exponent 0.5: LAMMPS gran/hertz/history.  ``limit_damping``: the force is never
-    attractive (YADE; LAMMPS ``limit_damping``)."""
-    if b == 0:
-        return 1.0
-
-    def rhs(t, y):
-        x, v = y
-        xp = max(x, 0.0)
-        acc = -xp ** 1.5 - b * xp ** exponent * v
-        return [v, min(acc, 0.0) if limit_damping else acc]
-
-    def separated(t, y):
-        return y[0] if t > 1e-9 else 1.0
-
-    separated.terminal, separated.direction = True, -1
-    sol = solve_ivp(rhs, (0.0, 200.0), [0.0, 1.0], events=separated, rtol=1e-10, atol=1e-13, max_step=0.01)
-    if len(sol.y_events[0]) == 0:
-        return 0.0
-    return float(-sol.y_events[0][0][1])
-
-
 def hertz_history_overlap_scale(kn, r_eff, m_eff, speed):
     """X = (m* v^2 / (kn sqrt(R_e)))^(2/5) [m], the overlap scale of the impact."""
     return (m_eff * speed ** 2 / (kn * math.sqrt(r_eff))) ** 0.4
@@ -207,7 +183,7 @@ def hertz_history_b(gamma_n, kn, r_eff, m_eff, speed) -> float:
 def _hertz_history_b_for(restitution: float) -> float:
     if restitution >= 1.0:
         return 0.0
-    f = lambda b: damped_hertz_restitution(b, 0.5, False) - restitution  # noqa: E731
+    f = lambda b: contact.damped_hertz_restitution(b, 0.5, False) - restitution  # noqa: E731
     hi = 1.0
     while f(hi) > 0:
         hi *= 2.0
@@ -226,7 +202,7 @@ def hertz_history_gamma_n(restitution, kn, r_eff, m_eff, speed) -> float:
 
 def hertz_history_restitution(gamma_n, kn, r_eff, m_eff, speed) -> float:
     """e of gran/hertz/history for one pair and impact speed (depends on both)."""
-    return damped_hertz_restitution(hertz_history_b(gamma_n, kn, r_eff, m_eff, speed), 0.5, False)
+    return contact.damped_hertz_restitution(hertz_history_b(gamma_n, kn, r_eff, m_eff, speed), 0.5, False)
 
 
 TSUJI_MIN_RESTITUTION = contact.tsuji_restitution(lammps_tsuji_alpha(0.0))
@@ -299,19 +275,6 @@ def contact_parameters(scene: Scene, mat_i: str, mat_j: str = None, pair: str = 
         r_eff, m_eff = contact.effective_radius(ri, rj), contact.effective_mass(mi, contact.sphere_mass(rj, b.density))
     return ContactParameters(kn=kn, kt=kt, restitution=e, friction=mu, xgammat=xgammat,
                              gamma_n=hertz_history_gamma_n(e, kn, r_eff, m_eff, v), r_eff=r_eff, m_eff=m_eff)
-
-
-def target_particle_count(scene: Scene) -> int:
-    """N of the scene's insertion target: a count, a solid volume / mean particle volume, or
-    a bed height h: Lx Ly h phi_assumed / mean particle volume."""
-    ins = scene.insertion
-    if ins.target_kind == "particles":
-        return int(ins.target_value)
-    v_mean = psd.mixture_mean_particle_volume(scene.powder)
-    if ins.target_kind == "solid_volume":
-        return max(1, int(round(ins.target_value / v_mean)))
-    return max(1, int(round(scene.box.length_x * scene.box.length_y * ins.target_value
-                            * ins.assumed_packing_fraction / v_mean)))
 
 
 @dataclass(frozen=True)
