@@ -246,15 +246,26 @@ class Deposition:
                               "the time step is too large or the contact law unstable")
         box = scene.box
         tol = scene.checks.max_overlap_fraction
-        low_z = pos[:, 2] + tol * 2 * radii < radii  # penetrates the floor beyond the overlap bound
-        out = low_z | (pos[:, 2] - radii > box.height)
+        # overlap with the floor (and side walls) over the diameter; beyond 1 the centre is through
+        wall_overlap = {"floor": (radii - pos[:, 2]) / (2 * radii)}
         if box.kind == "walled":
-            for ax, length in ((0, box.length_x), (1, box.length_y)):
-                out |= (pos[:, ax] + tol * 2 * radii < radii) | (pos[:, ax] - tol * 2 * radii > length - radii)
-        if out.any():
-            k = int(np.flatnonzero(out)[0])
-            raise UnstableRun(f"particle {pid(k)} left the box {where}: position {pos[k].tolist()} m, "
-                              f"radius {radii[k]:.4g} m")
+            for ax, length, low, high in ((0, box.length_x, "x_low", "x_high"), (1, box.length_y, "y_low", "y_high")):
+                wall_overlap[low] = (radii - pos[:, ax]) / (2 * radii)
+                wall_overlap[high] = (pos[:, ax] + radii - length) / (2 * radii)
+        for wall, ratio in wall_overlap.items():
+            k = int(np.argmax(ratio))
+            if ratio[k] > 0.5:
+                raise UnstableRun(f"particle {pid(k)} left the box through the {wall} {where}: position "
+                                  f"{pos[k].tolist()} m, radius {radii[k]:.4g} m")
+            if ratio[k] > tol:
+                raise UnstableRun(f"particle {pid(k)} overlaps the {wall} by {ratio[k]:.3g} of its diameter (limit "
+                                  f"checks.max_overlap_fraction = {tol}) {where}: the contact is too soft for the load "
+                                  "or the impact speed (raise youngs_modulus), or the time step too large")
+        above = pos[:, 2] - radii > box.height
+        if above.any():
+            k = int(np.flatnonzero(above)[0])
+            raise UnstableRun(f"particle {pid(k)} left the box through its top (box.height = {box.height} m) {where}: "
+                              f"position {pos[k].tolist()} m")
         # largest overlap between spheres, from geometry (periodic in x, y)
         if box.kind == "periodic":
             wrapped = pos.copy()
@@ -278,7 +289,7 @@ class Deposition:
                 i, j = pairs[k]
                 raise UnstableRun(f"particles {pid(i)} and {pid(j)} overlap by {ratio[k]:.3g} of the smaller diameter "
                                   f"(limit checks.max_overlap_fraction = {tol}) {where}: the contact is too soft for "
-                                  "the impact speed, or the time step too large")
+                                  "the load or the impact speed (raise youngs_modulus), or the time step too large")
         ke = 0.5 * float(np.sum(mass * np.sum(vel ** 2, 1))) + 0.4 * float(np.sum(mass * radii ** 2 * np.sum(angvel ** 2, 1)))
         released = sum(self.mass_of[b] * (scene.gravity * (self.z0[b] - O.bodies[b].state.pos[2])
                                           + 0.5 * scene.insertion.velocity ** 2) for b in self.z0)
