@@ -41,13 +41,19 @@ A the box area, phi_a the scene's ``insertion.assumed_packing_fraction``, <v> th
 mean particle volume.  The margin pays for the material that levelling takes off the rough
 top of a freshly deposited layer: the surface must lie above z_k everywhere, and a poured
 surface is rough by about a diameter (peak-to-valley 1-2 d).  Default (``DEFAULT_MARGIN_
-DIAMETERS``): margin = 2 d_mean / T, two mean diameters of extra height; see
-``benchmarks/layers.py`` for what it leaves and removes.  A layer whose deposited bed does
+DIAMETERS``): margin = d_mean / T, one mean diameter of extra height.  Measured
+(``benchmarks/layers.py``, soft PA12, T = 2.4 d_mean, 2 seeds x 3 layers): with one d_mean
+the lowest point of the deposited surface lies within -5 ... +20 um (-0.1 ... +0.4 d_mean) of z_k
+and levelling removes 17-29 % of a layer's particles; half a diameter leaves the deposited
+surface up to 0.5 d_mean below z_k in places (shallow pockets) and removes 7-18 %; the
+levelled surface's mean height is the same (within 0.15 d_mean) for 0.5 to 2 d_mean.  A layer whose deposited bed does
 not reach h_k is *underfilled*: it is kept whole, not levelled (status "underfilled").
 
 Per layer (``LayerRecord`` dicts in ``layers.json``): the deposition's status, time and
 steps; the levelling's status, final plane, D, particles removed (and their ids); the top
 surface after levelling (``analysis.surface``: mean height, RMS roughness, peak-to-valley);
+how far the stack below moved while the layer was deposited (median and largest
+displacement);
 the bulk packing fraction phi of the layer (``analysis.packing``, exact sphere volumes in the
 window) and its coordination number Z (``analysis.coordination``, geometric contacts, centres
 in the window).  The layer's window is its slab, away from the floor and the free surface:
@@ -85,7 +91,7 @@ from .config import ConfigError
 from .fileio import atomic_write
 from .levelling import METHODS, level
 
-DEFAULT_MARGIN_DIAMETERS = 2.0  # extra deposited height [mean diameters] for the levelling
+DEFAULT_MARGIN_DIAMETERS = 1.0  # extra deposited height [mean diameters] for the levelling
 FINISHED, NOT_SETTLED, UNSTABLE, UNDERFILLED = "finished", "not settled", "unstable", "underfilled"
 
 
@@ -224,7 +230,7 @@ class LayeredDeposition:
     scene: the scene (box, powder, contact law, insertion volume thickness and gap, stopping);
     out_dir: where results go (None: nothing written); n_layers >= 1; layer_thickness T [m]
     (>= d_max); margin: levelling margin (fraction of the layer's particles; default
-    2 d_mean / T); method: "iterative_plane" (method 2, default) or "cut_plane" (method 1);
+    d_mean / T); method: "iterative_plane" (method 2, default) or "cut_plane" (method 1);
     plane_tolerance [m]: how far method 2 may move the plane from h_k (default 0.1 mean
     radius); levelling_options: further keyword arguments of the levelling function;
     floor_margin, surface_margin [m]: trims of the layer windows (default one mean
@@ -255,6 +261,7 @@ class LayeredDeposition:
         self.records = []
         self.profiles = {}
         self.stack = None
+        self.ys = None  # the engine.YadeScene, once running
         self.status = "running"
 
     # ------------------------------------------------------------------ description
@@ -316,7 +323,7 @@ class LayeredDeposition:
         Raises ``deposition.UnstableRun`` (layers.json saved, the layer's state in layer_KK)."""
         from . import deposition, engine
 
-        ys = engine.YadeScene(self.scene)
+        ys = self.ys = engine.YadeScene(self.scene)
         first_id = 0
         self.save_state()
         for k in range(1, self.n_layers + 1):
@@ -352,6 +359,7 @@ class LayeredDeposition:
             "simulated_time_s": prov.get("simulated_time_s"), "steps": prov.get("steps"),
             "wall_time_deposition_s": prov.get("wall_time_s"),
             "top_plane_m": top_plane(k, self.layer_thickness, float(deposited.box_low[2])),
+            **self._displacement_of_stack(deposited),
             "deposited_top_m": deposited.top, "n_particles_deposited_stack": int(deposited.n),
         }
         result, h = self._level(deposited, k)
@@ -394,6 +402,20 @@ class LayeredDeposition:
             stack.save(self._path(f"layer_{k:02d}", "stack.npz"))
             stack.save(self._path("stack.npz"))
         return record
+
+    def _displacement_of_stack(self, deposited) -> dict:
+        """Median and largest displacement [m] of the particles of the stack below while this
+        layer was deposited (minimum image along periodic axes)."""
+        if self.stack is None or self.stack.n == 0:
+            return {"stack_median_displacement_m": math.nan, "stack_max_displacement_m": math.nan}
+        index = {int(p): i for i, p in enumerate(deposited.particle_ids)}
+        after = deposited.positions[[index[int(p)] for p in self.stack.particle_ids]]
+        delta = after - self.stack.positions
+        for ax in np.flatnonzero(self.stack.periodic):
+            length = self.stack.box_lengths[ax]
+            delta[:, ax] -= length * np.round(delta[:, ax] / length)
+        moved = np.linalg.norm(delta, axis=1)
+        return {"stack_median_displacement_m": float(np.median(moved)), "stack_max_displacement_m": float(moved.max())}
 
     def _measure_all_layers(self):
         """phi and Z of every finished layer in the current stack (module docstring)."""
@@ -438,6 +460,7 @@ _TABLE = (
     ("coordination_number_at_levelling", "Z at levelling", 1, "{:.2f}"),
     ("coordination_number", "Z in final stack", 1, "{:.2f}"),
     ("n_centres", "N in window", 1, "{:d}"),
+    ("stack_median_displacement_m", "stack below moved, median [\u00b5m]", 1e6, "{:.2f}"),
     ("simulated_time_s", "sim. time [ms]", 1e3, "{:.1f}"), ("wall_time_s", "wall [s]", 1, "{:.1f}"),
 )
 
