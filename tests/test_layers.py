@@ -266,3 +266,36 @@ def test_files_and_report(layered):
     for name in ("layers.png", "report.html"):
         assert os.path.getsize(os.path.join(out, name)) > 1000
     assert not [f for f in os.listdir(out) if f.endswith(".tmp")]
+
+
+def test_resume_extends_a_finished_run_from_the_saved_simulation(scene, tmp_path):
+    """One layer, then ``resume(n_layers=2)``: the simulation comes back from layer 1's
+    ``O.save``, layer 1's record and particles are kept, layer 2 gets the next ids and falls
+    on the restored stack (which moved little, as in an uninterrupted run)."""
+    d_mean = psd.mixture_mean_diameter(scene.powder)
+    out = str(tmp_path)
+    first = layers.LayeredDeposition(scene, out, n_layers=1, layer_thickness=T_LAYER, margin=d_mean / T_LAYER,
+                                     progress=False, log=lambda msg: None)
+    first.run()
+    n = first.n_per_layer
+    from yadelib import engine
+
+    engine.YadeScene(scene)  # wipe YADE's scene: the resume must restore it from the files
+    again = layers.LayeredDeposition.resume(out, n_layers=2, progress=False, log=lambda msg: None)
+    spheres = [b for b in engine.O.bodies if b is not None and b.shape.__class__.__name__ == "Sphere"]
+    assert len(spheres) == len(again.ys.sphere_ids) == first.stack.n
+    restored = again.ys.to_bed()
+    order = np.argsort(restored.particle_ids)
+    assert np.array_equal(restored.particle_ids[order], np.sort(first.stack.particle_ids))
+    again.run()
+    assert again.status == layers.FINISHED and [r["layer"] for r in again.records] == [1, 2]
+    assert again.records[0]["plane_height_m"] == first.records[0]["plane_height_m"]
+    dep2 = Bed.load(os.path.join(out, "layer_02", "bed.npz"))
+    stack1 = Bed.load(os.path.join(out, "layer_01", "stack.npz"))
+    assert set(dep2.particle_ids) == set(stack1.particle_ids) | set(range(n, 2 * n))
+    assert 0 < again.records[1]["stack_median_displacement_m"] < 0.25 * d_mean
+    final = again.stack
+    assert np.array_equal(np.sort(final.particle_ids[final.layers == 1]), np.sort(stack1.particle_ids))
+    with open(os.path.join(out, "layers.json")) as fh:
+        data = json.load(fh)
+    assert data["plan"]["n_layers"] == 2 and len(data["layers"]) == 2

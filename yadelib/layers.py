@@ -27,10 +27,12 @@ most ``plane_tolerance`` (its ``max_shift``; default the levelling's own toleran
 iteration only fine-tunes it.  Method 2 removes every particle wholly above its plane (u_i >=
 r_i), so after it no particle centre lies above h + r_max, i.e. above z_k + plane_tolerance;
 method 1 (cut plane at h_k, no amendments) keeps only centres below h_k.  Each layer's target
-is absolute (k T), so plane offsets do not accumulate from layer to layer.  A lower layer j < k
-is untouched by layer k's levelling when T >= d_max and the lower layer did not move: its
-centres lie below z_j, and layer k's planes reach down to z_k - 2 r_i only;
-``n_removed_from_lower_layers`` counts any that were nevertheless removed.
+is absolute (k T), so plane offsets do not accumulate from layer to layer.  Lower layers:
+layer k's planes intersect particle i only if z_i > z_k - 2 r_i - plane_tolerance, while a
+levelled layer j < k keeps its centres below z_j + plane_tolerance; so with T > d_max + 2
+plane_tolerance a later levelling cannot reach a lower layer that stayed in place
+(``n_removed_from_lower_layers`` counts any that were nevertheless removed).  T >= d_max
+is required.
 
 Particles per layer (``particles_per_layer``): enough solid to fill the layer's slab at an
 assumed packing fraction, plus a levelling margin,
@@ -39,43 +41,61 @@ assumed packing fraction, plus a levelling margin,
 
 A the box area, phi_a the scene's ``insertion.assumed_packing_fraction``, <v> the mixture's
 mean particle volume.  The margin pays for the material that levelling takes off the rough
-top of a freshly deposited layer: the surface must lie above z_k everywhere, and a poured
-surface is rough by about a diameter (peak-to-valley 1-2 d).  Default (``DEFAULT_MARGIN_
-DIAMETERS``): margin = d_mean / T, one mean diameter of extra height.  Measured
-(``benchmarks/layers.py``, soft PA12, T = 2.4 d_mean, 2 seeds x 3 layers): with one d_mean
-the lowest point of the deposited surface lies within -5 ... +20 um (-0.1 ... +0.4 d_mean) of z_k
-and levelling removes 17-29 % of a layer's particles; half a diameter leaves the deposited
-surface up to 0.5 d_mean below z_k in places (shallow pockets) and removes 7-18 %; the
-levelled surface's mean height is the same (within 0.15 d_mean) for 0.5 to 2 d_mean.  A layer whose deposited bed does
-not reach h_k is *underfilled*: it is kept whole, not levelled (status "underfilled").
+top of a freshly poured layer: its surface must reach z_k everywhere.  Default
+(``DEFAULT_MARGIN_DIAMETERS``): margin = d_mean / T, one mean diameter of extra height.
+Measured (``benchmarks/layers.py``: soft PA12 of d_mean = 50 um, T = 120 um, 2 seeds x 3
+layers; heights with a probe of one mean radius): with one d_mean the deposited surface's
+lowest point lies -5 ... +19 um from z_k and levelling removes 17-29 % of a layer's
+particles; with half a d_mean it lies 7-25 um below z_k (shallow pockets left after
+levelling) and 7-18 % are removed; 2 d_mean remove 39-49 %.  The levelled surface's mean
+height lies within -8 ... +4 um of z_k for every margin from 0.5 to 2 d_mean.  A layer
+whose deposited stack does not reach h_k is *underfilled*: kept whole, not levelled (status
+"underfilled").
 
-Per layer (``LayerRecord`` dicts in ``layers.json``): the deposition's status, time and
-steps; the levelling's status, final plane, D, particles removed (and their ids); the top
-surface after levelling (``analysis.surface``: mean height, RMS roughness, peak-to-valley);
-how far the stack below moved while the layer was deposited (median and largest
-displacement);
-the bulk packing fraction phi of the layer (``analysis.packing``, exact sphere volumes in the
-window) and its coordination number Z (``analysis.coordination``, geometric contacts, centres
-in the window).  The layer's window is its slab, away from the floor and the free surface:
+Per layer (the records in ``layers.json``, SI units): the deposition's status, simulated
+time and steps; the levelling's status, final plane, D, the particles removed (count and
+persistent ids); the top surface after levelling (``analysis.surface``, no probe: mean
+height, RMS roughness, peak-to-valley); how far the stack below moved while the layer was
+deposited (median and largest displacement); the bulk packing fraction phi of the layer
+(``analysis.packing``, exact sphere volumes in the window) and its coordination number Z
+(``analysis.coordination``, geometric contacts, particles with centres in the window).  The
+layer's window is its slab, away from the floor and from the free surface:
 
     z from (k - 1) T (+ floor_margin for k = 1)  to  k T (- surface_margin for the top layer)
 
-(walled boxes: also ``floor_margin`` from the side walls).  Measured twice: right after the
-layer's own levelling (``*_at_levelling``; the layer is then the top layer) and in the stack
-as it is after each later layer (``packing_fraction``, ``coordination_number``: the values
-in the final stack once the run is over).  phi(z) of the whole stack after each layer
-(``analysis.profiles``) goes into ``profiles.npz``.
+(walled boxes: also ``floor_margin`` from the side walls; both margins default to one mean
+diameter).  Measured twice: right after the layer's own levelling (``*_at_levelling``; the
+layer is then the top one) and in the stack as it is after each later layer
+(``packing_fraction``, ``coordination_number``: the final stack's values once the run is
+over).  phi(z) of the whole stack after each layer (``analysis.profiles``) goes into
+``profiles.npz``.
 
-Files in ``out_dir`` (each written atomically): ``layers.json`` (the plan and one record per
-finished layer, rewritten after every layer), ``stack.npz`` (+ .json: the levelled stack after
-the last finished layer), ``layer_KK/bed.npz`` (the stack as deposited, before levelling),
-``layer_KK/stack.npz`` (after levelling), ``profiles.npz``; the report
-(:func:`write_report`): ``layers.html``, ``layers.png``, and ``report.html`` of the final
-stack (``analysis.report``).  A crash loses only the layer under way.
+Files in ``out_dir``, each written atomically: ``layers.json`` (status, scene, plan, one
+record per finished layer, a failure if any; rewritten after every layer), ``stack.npz``
+(+ .json: the levelled stack after the last finished layer), ``layer_KK/bed.npz`` (the
+stack as deposited, before levelling), ``layer_KK/stack.npz`` (after levelling),
+``layer_KK/simulation.yade.gz`` + ``simulation.json`` (YADE's state after the layer),
+``profiles.npz``; the report (:func:`write_report`): ``layers.html``, ``layers.png`` and
+``report.html`` of the final stack (``analysis.report``).  A crash loses only the layer
+under way; :meth:`LayeredDeposition.resume` goes on from the last finished layer's YADE
+state (or from the deposition's own checkpoint, with ``checkpoint_every``), and can add
+layers to a finished run.
 
 Pitfalls: layers thinner than about two mean diameters leave no bulk window in the top layer
-(its phi is then NaN, with a note).  The top layer's numbers after its own levelling differ
-from those once it is buried: the next layer fills the pockets of its levelled surface.
+(its phi is then NaN, with a note).  The top layer's numbers right after its levelling
+differ from those once it is buried: the next layer fills the pockets of its surface.  On a
+random bed method 2 does not reach its tolerance on D (``yadelib.levelling``): statuses
+"stationary" or "shift_limit" are the normal outcome, "converged" the exception.
+
+Example::
+
+    from yadelib.config import load_scene
+    from yadelib.layers import LayeredDeposition, write_report
+    run = LayeredDeposition(load_scene("experiments/scenes/layers_small.toml"), "results/layers_small",
+                            n_layers=3, layer_thickness=120e-6)
+    stack = run.run()                       # the levelled stack, a yadelib.bed.Bed
+    [r["packing_fraction"] for r in run.records]
+    write_report("results/layers_small")    # layers.html, layers.png, report.html
 """
 from __future__ import annotations
 
@@ -115,7 +135,8 @@ def particles_per_layer(scene, layer_thickness: float, margin: float = None) -> 
         margin = default_margin(scene, layer_thickness)
     area = scene.box.length_x * scene.box.length_y
     phi = scene.insertion.assumed_packing_fraction
-    return max(1, int(round(layer_thickness * area * phi * (1 + margin) / psd.mixture_mean_particle_volume(scene.powder))))
+    v_mean = psd.mixture_mean_particle_volume(scene.powder)
+    return max(1, int(round(layer_thickness * area * phi * (1 + margin) / v_mean)))
 
 
 def top_plane(k: int, layer_thickness: float, floor: float = 0.0) -> float:
@@ -238,7 +259,7 @@ class LayeredDeposition:
 
     def __init__(self, scene, out_dir=None, *, n_layers, layer_thickness, margin=None, method="iterative_plane",
                  plane_tolerance=None, levelling_options=None, floor_margin=None, surface_margin=None,
-                 progress=True, log=None):
+                 progress=True, log=None, checkpoint_every=None):
         check_plan(scene, n_layers, layer_thickness, margin, method, plane_tolerance, floor_margin, surface_margin)
         self.scene = scene
         self.out_dir = out_dir
@@ -262,6 +283,9 @@ class LayeredDeposition:
         self.profiles = {}
         self.stack = None
         self.ys = None  # the engine.YadeScene, once running
+        self.checkpoint_every = checkpoint_every
+        self._pending = None  # a Deposition resumed from its checkpoint
+        self.failure = None
         self.status = "running"
 
     # ------------------------------------------------------------------ description
@@ -287,7 +311,7 @@ class LayeredDeposition:
         if self.out_dir is None:
             return
         data = {"status": self.status, "scene": self.scene.to_dict(), "scene_id": self.scene.identity(),
-                "plan": self.plan(), "layers": self.records}
+                "plan": self.plan(), "layers": self.records, "failure": self.failure}
         atomic_write(self._path("layers.json"), json.dumps(_jsonable(data), indent=1) + "\n")
         if self.profiles:
             import io
@@ -307,7 +331,7 @@ class LayeredDeposition:
         scene_k = layer_scene(self.scene, self.n_per_layer)
         out = self._path(f"layer_{k:02d}") if self.out_dir else None
         run = deposition.Deposition(scene_k, out, ys=ys, layer=k, first_particle_id=first_id,
-                                    progress=self.progress, log=self.log)
+                                    progress=self.progress, log=self.log, checkpoint_every=self.checkpoint_every)
         return run.run()
 
     def _level(self, bed, k):
@@ -319,24 +343,32 @@ class LayeredDeposition:
         return level(bed, h, method=self.method, max_shift=self.plane_tolerance, **self.levelling_options), h
 
     def run(self):
-        """Run every layer; returns the final levelled stack (a :class:`yadelib.bed.Bed`).
-        Raises ``deposition.UnstableRun`` (layers.json saved, the layer's state in layer_KK)."""
+        """Run the layers not yet finished; returns the levelled stack (a
+        :class:`yadelib.bed.Bed`).  Raises ``deposition.UnstableRun`` (finished layers and the
+        failure saved in layers.json, the failed layer's state in layer_KK)."""
         from . import deposition, engine
 
-        ys = self.ys = engine.YadeScene(self.scene)
-        first_id = 0
+        if self.ys is None:
+            self.ys = engine.YadeScene(self.scene)
+        self.status = "running"
+        self.failure = None
         self.save_state()
-        for k in range(1, self.n_layers + 1):
+        while len(self.records) < self.n_layers:
+            k = len(self.records) + 1
+            first_id = (k - 1) * self.n_per_layer
             wall0 = time.time()
             try:
-                deposited = self._deposit(ys, k, first_id)
+                if self._pending is not None:  # resumed in the middle of this layer's deposition
+                    run, self._pending = self._pending, None
+                    deposited = run.run()
+                else:
+                    deposited = self._deposit(self.ys, k, first_id)
             except deposition.UnstableRun as exc:
                 self.status = UNSTABLE
-                self.records.append({"layer": k, "status": UNSTABLE, "message": str(exc)})
+                self.failure = {"layer": k, "status": UNSTABLE, "message": str(exc)}
                 self.save_state()
                 raise
-            first_id += self.n_per_layer
-            record = self._finish_layer(ys, k, deposited, first_id - self.n_per_layer, wall0)
+            record = self._finish_layer(self.ys, k, deposited, first_id, wall0)
             self.records.append(record)
             self._measure_all_layers()
             self.save_state()
@@ -349,6 +381,72 @@ class LayeredDeposition:
         self.status = FINISHED
         self.save_state()
         return self.stack
+
+    # ------------------------------------------------------------------ resume
+    def _save_simulation(self, k):
+        """The YADE state after layer k (``O.save``) and what attaches to it again."""
+        from . import engine
+
+        O = engine.O
+        sim = self._path(f"layer_{k:02d}", "simulation.yade.gz")
+        tmp = self._path(f"layer_{k:02d}", f"simulation.{os.getpid()}.tmp.yade.gz")
+        O.save(tmp)
+        os.replace(tmp, sim)
+        atomic_write(self._path(f"layer_{k:02d}", "simulation.json"),
+                     json.dumps({"layer": k, "ys": self.ys.state(), "time": O.time, "iter": O.iter}))
+
+    @classmethod
+    def resume(cls, out_dir, n_layers=None, progress=True, log=None, checkpoint_every=None):
+        """Go on with the run in ``out_dir`` after its last finished layer, up to ``n_layers``
+        (default: the plan's; more extends the stack).  The simulation is restored from the
+        last finished layer's ``O.save`` (layer_KK/simulation.yade.gz), or from the next
+        layer's deposition checkpoint (layer_KK/checkpoint.*, with ``checkpoint_every``)
+        when there is one: the stack is the same YADE state, contacts and all."""
+        from . import deposition, engine
+        from .bed import Bed
+        from .config import scene_from_dict
+
+        with open(os.path.join(out_dir, "layers.json")) as fh:
+            data = json.load(fh)
+        plan = data["plan"]
+        scene = scene_from_dict(data["scene"])
+        self = cls(scene, out_dir, n_layers=plan["n_layers"] if n_layers is None else n_layers,
+                   layer_thickness=plan["layer_thickness_m"], margin=plan["margin"], method=plan["method"],
+                   plane_tolerance=plan["plane_tolerance_m"], levelling_options=plan["levelling_options"],
+                   floor_margin=plan["floor_margin_m"], surface_margin=plan["surface_margin_m"], progress=progress,
+                   log=log, checkpoint_every=checkpoint_every)
+        if self.n_per_layer != plan["particles_per_layer"]:
+            raise RuntimeError(f"{out_dir}: the plan gives {self.n_per_layer} particles per layer, the run used "
+                               f"{plan['particles_per_layer']}")
+        self.records = [dict(r) for r in data["layers"]]
+        for rec in self.records:  # JSON null back to NaN
+            for key, value in rec.items():
+                if value is None:
+                    rec[key] = math.nan
+        done = len(self.records)
+        if done:
+            self.stack = Bed.load(self._path(f"layer_{done:02d}", "stack.npz"))
+            with np.load(self._path("profiles.npz")) as prof:
+                self.profiles = {r["layer"]: (prof[f"z_after_layer_{r['layer']}"],
+                                              prof[f"phi_after_layer_{r['layer']}"]) for r in self.records}
+            with open(self._path(f"layer_{done:02d}", "simulation.json")) as fh:
+                sim = json.load(fh)
+        nxt = self._path(f"layer_{done + 1:02d}", "checkpoint.json")
+        if done < self.n_layers and os.path.exists(nxt):
+            with open(nxt) as fh:
+                checkpoint = json.load(fh)
+            if checkpoint["layer"] == done + 1 and (not done or checkpoint["time"] > sim["time"]):
+                self._pending = deposition.Deposition.resume(os.path.dirname(nxt), progress=progress,
+                                                             checkpoint_every=checkpoint_every, log=log)
+                self.ys = self._pending.ys
+                return self
+        if done:
+            engine.O.load(self._path(f"layer_{done:02d}", "simulation.yade.gz"))
+            if abs(engine.O.time - sim["time"]) > 1e-12 or engine.O.iter != sim["iter"]:
+                raise RuntimeError(f"{out_dir}/layer_{done:02d}: simulation.yade.gz and simulation.json do not "
+                                   "belong together")
+            self.ys = engine.YadeScene.attach(scene, sim["ys"])
+        return self
 
     def _finish_layer(self, ys, k, deposited, first_id, wall0):
         """Level layer k, erase the removed particles from YADE, save the stack; the record."""
@@ -401,6 +499,7 @@ class LayeredDeposition:
         if self.out_dir:
             stack.save(self._path(f"layer_{k:02d}", "stack.npz"))
             stack.save(self._path("stack.npz"))
+            self._save_simulation(k)
         return record
 
     def _displacement_of_stack(self, deposited) -> dict:
@@ -517,8 +616,10 @@ def layers_figure(data: dict, stacks: list):
     ax.set_title("\u03c6(z) of the stack; bars: layer \u03c6 in its window (final stack)")
     k = [r["layer"] for r in recs]
     panels = (
-        (("packing_fraction", "final stack"), ("packing_fraction_at_levelling", "at levelling"), "\u03c6 of the layer [-]"),
-        (("coordination_number", "final stack"), ("coordination_number_at_levelling", "at levelling"), "Z of the layer [-]"),
+        (("packing_fraction", "final stack"), ("packing_fraction_at_levelling", "at levelling"),
+         "\u03c6 of the layer [-]"),
+        (("coordination_number", "final stack"), ("coordination_number_at_levelling", "at levelling"),
+         "Z of the layer [-]"),
         (("surface_rms_roughness_m", "R_q"), ("mean_distance_m", "D"), "after levelling [\u00b5m]"),
         (("n_removed", "removed"), ("n_deposited", "deposited"), "particles"),
     )
@@ -564,7 +665,8 @@ def write_report(out_dir, full_report=True) -> str:
     if full_report:
         from analysis.report import write_report as analysis_report
 
-        analysis_report(os.path.join(out_dir, "report.html"), stacks[-1], labels=[f"stack after layer {recs[-1]['layer']}"],
+        analysis_report(os.path.join(out_dir, "report.html"), stacks[-1],
+                        labels=[f"stack after layer {recs[-1]['layer']}"],
                         title=f"Layered bed: stack after {recs[-1]['layer']} layers",
                         options={"margin": data["plan"]["floor_margin_m"]})
     plan = data["plan"]
@@ -573,6 +675,9 @@ def write_report(out_dir, full_report=True) -> str:
             for r in data["layers"]]
     notes = [f"<li>layer {r['layer']}: {html.escape(r.get('message') or r.get('note', ''))}</li>"
              for r in data["layers"] if r.get("message") or r.get("note")]
+    if data.get("failure"):
+        notes.append(f"<li>layer {data['failure']['layer']} failed ({html.escape(data['failure']['status'])}): "
+                     f"{html.escape(data['failure']['message'])}</li>")
     plan_rows = "".join(f"<tr><td class='key'>{html.escape(k)}</td><td>{html.escape(json.dumps(v))}</td></tr>"
                         for k, v in plan.items())
     text = f"""<!DOCTYPE html>
