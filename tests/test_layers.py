@@ -299,3 +299,31 @@ def test_resume_extends_a_finished_run_from_the_saved_simulation(scene, tmp_path
     with open(os.path.join(out, "layers.json")) as fh:
         data = json.load(fh)
     assert data["plan"]["n_layers"] == 2 and len(data["layers"]) == 2
+
+
+def test_report_and_numbers_need_no_yade(layered):
+    """The report of a finished run is written in a process where importing yade fails."""
+    import subprocess
+    import sys
+
+    run, out, stacks, deposited = layered
+    code = ("import sys; sys.modules['yade'] = None; sys.path.insert(0, sys.argv[1]); "
+            "from yadelib import layers; print(layers.write_report(sys.argv[2], full_report=False)); "
+            "assert 'yadelib.engine' not in sys.modules")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+    done = subprocess.run([sys.executable, "-c", code, ROOT, out], capture_output=True, text=True, env=env,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip().endswith("layers.html")
+
+
+def test_command_refuses_a_bad_layer_thickness(tmp_path):
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, os.path.join(ROOT, "experiments", "layers.py"), "--scene", LAYERS_SCENE,
+                           "--layers", "3", "--layer-thickness", "1e-5", "--out", str(tmp_path)],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2
+    assert "layer_thickness" in done.stderr and "largest diameter" in done.stderr
+    assert not os.listdir(tmp_path)
