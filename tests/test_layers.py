@@ -105,6 +105,12 @@ def test_layer_numbers_on_a_simple_cubic_lattice():
         assert numbers["packing_fraction"] == pytest.approx(phi_exact, rel=1e-9)
         assert numbers["coordination_number"] == 6.0
         assert numbers["n_centres"] == 16 * (3 if k in (1, 3) else 4)
+        # the interface slab (one mean diameter = 1.001 s, centred on (k - 1) T) holds one
+        # lattice period and a sliver: phi within 0.2 % of the exact value
+        if k == 1:
+            assert math.isnan(numbers["interface_packing_fraction"])
+        else:
+            assert numbers["interface_packing_fraction"] == pytest.approx(phi_exact, rel=2e-3)
     # a window that cannot exist gives NaN and says why, instead of failing the run
     thin = layers.layer_numbers(bed, 1, T, 1, 2 * s, 2 * s)
     assert math.isnan(thin["packing_fraction"]) and "no bulk window" in thin["note"]
@@ -242,6 +248,8 @@ def test_numbers_are_computed_for_every_layer(layered):
         assert 0 < rec["surface_rms_roughness_m"] < 2 * T_LAYER
         assert rec["surface_peak_to_valley_m"] >= rec["surface_rms_roughness_m"]
         assert rec["n_centres"] > 20
+        if k > 1:
+            assert 0.4 < rec["interface_packing_fraction"] < 0.7
         z, phi = profiles[f"z_after_layer_{N_LAYERS}"], profiles[f"phi_after_layer_{N_LAYERS}"]
         inside = (z > rec["window_z_low_m"]) & (z < rec["window_z_high_m"])
         assert np.mean(phi[inside]) == pytest.approx(rec["packing_fraction"], abs=0.02)

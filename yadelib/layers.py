@@ -58,8 +58,10 @@ persistent ids); the top surface after levelling (``analysis.surface``, no probe
 height, RMS roughness, peak-to-valley); how far the stack below moved while the layer was
 deposited (median and largest displacement); the bulk packing fraction phi of the layer
 (``analysis.packing``, exact sphere volumes in the window) and its coordination number Z
-(``analysis.coordination``, geometric contacts, particles with centres in the window).  The
-layer's window is its slab, away from the floor and from the free surface:
+(``analysis.coordination``, geometric contacts, particles with centres in the window); phi
+at its interface with the layer below (``interface_packing_fraction``: the slab one mean
+diameter thick centred on (k - 1) T).  The layer's window is its slab, away from the floor and
+from the free surface:
 
     z from (k - 1) T (+ floor_margin for k = 1)  to  k T (- surface_margin for the top layer)
 
@@ -216,7 +218,22 @@ def layer_numbers(bed, k: int, layer_thickness: float, top_layer: int, floor_mar
            "window_z_low_m": window.low[2], "window_z_high_m": window.high[2]}
     if len(bed.contact_pairs):
         out["coordination_number_contacts"] = CoordinationNumber("contacts", window=window).compute(bed).mean
+    out["interface_packing_fraction"] = interface_packing_fraction(bed, k, layer_thickness)
     return {key: (float(v) if isinstance(v, (float, np.floating)) else v) for key, v in out.items()}
+
+
+def interface_packing_fraction(bed, k: int, layer_thickness: float) -> float:
+    """phi in the slab one mean diameter thick centred on layer k's bottom plane (k - 1) T,
+    the interface with the levelled layer below (NaN for k = 1, which lies on the floor)."""
+    from analysis.packing import PackingFraction, bulk_window, mean_diameter
+
+    if k < 2:
+        return math.nan
+    floor = float(bed.box_low[2])
+    z = top_plane(k - 1, layer_thickness, floor)
+    half = 0.5 * mean_diameter(bed)
+    window = bulk_window(bed, floor_margin=z - half - floor, top_margin=0.0, wall_margin=half, surface_height=z + half)
+    return float(PackingFraction(window).compute(bed).packing_fraction)
 
 
 def stack_profile(bed):
@@ -556,6 +573,7 @@ _TABLE = (
     ("surface_peak_to_valley_m", "R_t [\u00b5m]", 1e6, "{:.1f}"),
     ("packing_fraction_at_levelling", "\u03c6 at levelling", 1, "{:.4f}"),
     ("packing_fraction", "\u03c6 in final stack", 1, "{:.4f}"),
+    ("interface_packing_fraction", "\u03c6 at interface below", 1, "{:.4f}"),
     ("coordination_number_at_levelling", "Z at levelling", 1, "{:.2f}"),
     ("coordination_number", "Z in final stack", 1, "{:.2f}"),
     ("n_centres", "N in window", 1, "{:d}"),
@@ -617,15 +635,15 @@ def layers_figure(data: dict, stacks: list):
     k = [r["layer"] for r in recs]
     panels = (
         (("packing_fraction", "final stack"), ("packing_fraction_at_levelling", "at levelling"),
-         "\u03c6 of the layer [-]"),
+         "\u03c6 of the layer [-]", ("interface_packing_fraction", "interface below, final")),
         (("coordination_number", "final stack"), ("coordination_number_at_levelling", "at levelling"),
          "Z of the layer [-]"),
         (("surface_rms_roughness_m", "R_q"), ("mean_distance_m", "D"), "after levelling [\u00b5m]"),
         (("n_removed", "removed"), ("n_deposited", "deposited"), "particles"),
     )
-    for col, (a, b, ylabel) in enumerate(panels):
+    for col, (a, b, ylabel, *more) in enumerate(panels):
         ax = fig.add_subplot(grid[1, col])
-        for (key, label), marker in ((a, "o-"), (b, "s--")):
+        for (key, label), marker in zip([a, b] + more, ("o-", "s--", "^:")):
             scale = 1e6 if key.endswith("_m") else 1.0
             y = [np.nan if r.get(key) is None else r[key] * scale for r in recs]
             ax.plot(k, y, marker, label=label)
