@@ -92,6 +92,14 @@ def test_layer_windows_follow_the_rule():
     assert layers.layer_window(bed, 2, T, 2, fm, sm).high[2] == pytest.approx(2 * T - sm)
 
 
+def test_layer_window_keeps_away_from_side_walls():
+    s = 2 * 10e-6 * 0.999
+    bed = overlapping_lattice(10e-6, s).replace(periodic=[False, False, False])
+    w = layers.layer_window(bed, 2, 4 * s, 3, s, 0.5 * s)
+    assert w.low[:2] == pytest.approx((s, s)) and w.high[:2] == pytest.approx(tuple(bed.box_high[:2] - s))
+    assert (w.low[2], w.high[2]) == pytest.approx((4 * s, 8 * s))
+
+
 def test_layer_numbers_on_a_simple_cubic_lattice():
     """Windows an integer number of lattice spacings high: phi = (pi / 6) (2 r / s)^3
     exactly (exact sphere-slab volumes), Z = 6 (spacing 0.999 d: every neighbour overlaps)."""
@@ -335,3 +343,20 @@ def test_command_refuses_a_bad_layer_thickness(tmp_path):
     assert done.returncode == 2
     assert "layer_thickness" in done.stderr and "largest diameter" in done.stderr
     assert not os.listdir(tmp_path)
+
+
+def test_an_underfilled_layer_is_kept_whole(scene, tmp_path):
+    """Too few particles (assumed phi_a = 0.15: about 23, a sparse monolayer) do not reach
+    the levelling plane: the layer is recorded "underfilled", nothing is removed, and the
+    simulation keeps every particle."""
+    sparse = scene.with_overrides({"insertion.assumed_packing_fraction": 0.15,
+                                   "stopping.ke_threshold": 1e-3})  # lone bouncers: stop sooner
+    run = layers.LayeredDeposition(sparse, str(tmp_path), n_layers=1, layer_thickness=T_LAYER, progress=False,
+                                   log=lambda msg: None)
+    run.run()
+    rec = run.records[0]
+    assert rec["status"] == rec["levelling_status"] == layers.UNDERFILLED
+    assert rec["n_removed"] == 0 and rec["removed_particle_ids"] == []
+    assert rec["deposited_top_m"] < rec["target_plane_m"]
+    assert run.stack.n == run.n_per_layer == len(run.ys.sphere_ids)
+    assert "raise margin" in rec["message"]
