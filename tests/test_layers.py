@@ -326,9 +326,7 @@ def test_report_and_numbers_need_no_yade(layered):
     code = ("import sys; sys.modules['yade'] = None; sys.path.insert(0, sys.argv[1]); "
             "from yadelib import layers; print(layers.write_report(sys.argv[2], full_report=False)); "
             "assert 'yadelib.engine' not in sys.modules")
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
-    done = subprocess.run([sys.executable, "-c", code, ROOT, out], capture_output=True, text=True, env=env,
-                          timeout=120)
+    done = subprocess.run([sys.executable, "-c", code, ROOT, out], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip().endswith("layers.html")
 
