@@ -352,7 +352,8 @@ class LayeredDeposition:
         return run.run()
 
     def _level(self, bed, k):
-        """(LevellingResult or None, status) of layer k's levelling of the deposited stack."""
+        """(LevellingResult, or None when the stack does not reach the plane; the plane h_k [m])
+        of layer k's levelling of the deposited stack."""
         r_max = float(bed.radii.max())
         h = top_plane(k, self.layer_thickness, float(bed.box_low[2])) - r_max
         if bed.top < h or h < bed.box_low[2]:
@@ -691,8 +692,9 @@ def write_report(out_dir, full_report=True) -> str:
     head = "".join(f"<th>{html.escape(h)}</th>" for _, h, _, _ in _TABLE)
     rows = ["<tr>" + "".join(f"<td>{html.escape(_cell(r, key, s, f))}</td>" for key, _, s, f in _TABLE) + "</tr>"
             for r in data["layers"]]
-    notes = [f"<li>layer {r['layer']}: {html.escape(r.get('message') or r.get('note', ''))}</li>"
-             for r in data["layers"] if r.get("message") or r.get("note")]
+    notes = [f"<li>layer {r['layer']}: {html.escape(' '.join(r.get(key) for key in keys if r.get(key)))}</li>"
+             for keys in [("message", "note", "note_at_levelling")] for r in data["layers"]
+             if any(r.get(key) for key in keys)]
     if data.get("failure"):
         notes.append(f"<li>layer {data['failure']['layer']} failed ({html.escape(data['failure']['status'])}): "
                      f"{html.escape(data['failure']['message'])}</li>")
