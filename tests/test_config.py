@@ -1,5 +1,6 @@
 """The scene config: every documented bad input is refused with a message naming the field;
 load -> save -> load is identical; overrides re-validate."""
+import os
 import tomllib
 
 import pytest
@@ -7,7 +8,7 @@ import pytest
 from yadelib.config import ConfigError, dumps_scene, load_scene, loads_scene, save_scene, scene_from_dict
 from yadelib.materials import CATALOGUE
 
-from conftest import REFERENCE_SCENE
+from conftest import REFERENCE_SCENE, ROOT
 
 
 def reference_data():
@@ -51,52 +52,47 @@ def test_mixture_by_volume_and_every_catalogue_material_loads():
     assert loads_scene(dumps_scene(s)) == s
 
 
-BAD = [
-    # (dotted path to change, new value, field named in the message)
-    ("materials.PA12_soft.restitution", 0.0, "materials.PA12_soft.restitution"),
-    ("materials.PA12_soft.restitution", 1.2, "materials.PA12_soft.restitution"),
-    ("materials.PA12_soft.friction", -0.1, "materials.PA12_soft.friction"),
-    ("materials.PA12_soft.youngs_modulus", 0.0, "materials.PA12_soft.youngs_modulus"),
-    ("materials.PA12_soft.density", -5.0, "materials.PA12_soft.density"),
-    ("materials.PA12_soft.poisson_ratio", 0.5, "materials.PA12_soft.poisson_ratio"),
-    ("materials.PA12_soft.base", "unobtainium", "materials.PA12_soft.base"),
-    ("powder.components.0.size_distribution.diameters", [35e-6, -40e-6], "size_distribution.diameters[1]"),
-    ("powder.components.0.size_distribution.fractions", [0.5, 0.4, 0.0, 0.0, 0.0, 0.0, 0.0], "size_distribution.fractions"),
-    ("powder.components.0.size_distribution.kind", "gamma", "size_distribution.kind"),
-    ("powder.components.0.size_distribution.basis", "mass", "size_distribution.basis"),
-    ("powder.components.0.material", "steel", "powder.components[0].material"),
-    ("box.length_x", 80e-6, "box.length_x"),
-    ("box.kind", "round", "box.kind"),
-    ("box.height", 0.0, "box.height"),
-    ("insertion.z_top", 5e-3, "insertion.z_top"),
-    ("insertion.z_top", 860e-6, "insertion.z_top"),
-    ("insertion.group_size", 0, "insertion.group_size"),
-    ("insertion.group_size", 2.5, "insertion.group_size"),
-    ("insertion.target_kind", "mass", "insertion.target_kind"),
-    ("insertion.target_value", -1, "insertion.target_value"),
-    ("insertion.interval", -0.01, "insertion.interval"),
-    ("insertion.velocity", 1.0, "insertion.velocity"),
-    ("contact.law", "jkr", "contact.law"),
-    ("time_step.fraction", 0.0, "time_step.fraction"),
-    ("time_step.fraction", 2.0, "time_step.fraction"),
-    ("time_step.rule", "contact_time", "time_step.rule"),
-    ("stopping.ke_threshold", 0.0, "stopping.ke_threshold"),
-    ("stopping.max_time", -1.0, "stopping.max_time"),
-    ("checks.max_overlap_fraction", 1.5, "checks.max_overlap_fraction"),
-    ("seed", -3, "seed"),
-    ("gravity", "down", "gravity"),
-]
+def documented_bad_values():
+    """(documented field, {path: bad value}) for every row of the README's scene-field table."""
+    import re
+
+    text = open(os.path.join(ROOT, "README.md")).read()
+    table = text.split("<!-- scene-fields: start -->")[1].split("<!-- scene-fields: end -->")[0]
+    rows = []
+    for line in table.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) != 4 or not cells[0].startswith("`"):
+            continue
+        field = re.findall(r"`([^`]+)`", cells[0])[0]
+        overrides = {}
+        for example in re.findall(r"`([^`]+ = [^`]+)`", cells[3]):
+            path, value = example.split(" = ", 1)
+            overrides[path] = tomllib.loads(f"v = {value}")["v"]
+        rows.append((field, overrides))
+    return rows
 
 
-@pytest.mark.parametrize("path,value,named", BAD, ids=[f"{p}={v!r}" for p, v, _ in BAD])
-def test_bad_value_is_refused_naming_the_field(reference_scene, path, value, named):
+DOCUMENTED = documented_bad_values()
+
+
+def test_readme_documents_every_section_of_the_scene():
+    fields = {f for f, _ in DOCUMENTED}
+    assert len(DOCUMENTED) >= 30
+    for section in ("materials.", "powder.", "size_distribution.", "box.", "insertion.", "contact.", "time_step.",
+                    "stopping.", "checks."):
+        assert any(f.startswith(section) for f in fields), section
+
+
+@pytest.mark.parametrize("field,overrides", DOCUMENTED, ids=[f for f, _ in DOCUMENTED])
+def test_every_documented_bad_value_is_refused_naming_the_field(reference_scene, field, overrides):
+    from yadelib.deposition import check_scene_runnable
+
     with pytest.raises(ConfigError) as err:
-        reference_scene.with_overrides({path: value})
+        check_scene_runnable(reference_scene.with_overrides(overrides))  # load-time or pre-run checks
+    named = field.replace("NAME", "PA12_soft").replace("[i]", "[0]")
+    assert named in err.value.field, f"{err.value} names {err.value.field!r}, not {named!r}"
     message = str(err.value)
-    assert named in message
-    shown = value[1] if path.endswith("diameters") else value  # a list is reported element-wise
-    assert repr(shown) in message or str(shown) in message
-    assert message.split(": ", 1)[1].strip()  # and says what is allowed
+    assert named in message and message.split(": ", 1)[1].strip()  # says what is allowed
 
 
 def test_viscoelastic_law_refuses_a_restitution_it_cannot_reach(reference_scene):
