@@ -46,8 +46,10 @@ CASES = {
                                                   "diameters": [10e-6, 100e-6], "fractions": [0.9, 0.1]},
         "materials.PA12_soft.youngs_modulus": 1.7e6,
         "insertion.target_value": 60, "insertion.group_size": 30,
-        "box.length_x": 200e-6, "box.length_y": 200e-6, "insertion.z_bottom": 250e-6, "insertion.z_top": 550e-6,
-    }, "settled", "10 and 100 um at E = 1.7 MPa: the small ones percolate; the step follows the smallest"),
+        "box.length_x": 250e-6, "box.length_y": 250e-6, "insertion.z_bottom": 250e-6, "insertion.z_top": 550e-6,
+        "stopping.ke_threshold": 1e-3,
+    }, "settled", "10 and 100 um at E = 1.7 MPa: the small ones percolate; the step follows the smallest "
+                  "(KE* 1e-3: 10 um rattlers in the pores take 0.25 s to reach 1e-4, 0.073 s to reach 1e-3)"),
     "two_materials": ({
         "materials.glass": {"base": "soda-lime glass", "youngs_modulus": 7.2e5},
         "powder.fraction_basis": "number",

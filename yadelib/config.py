@@ -49,6 +49,12 @@ from .fileio import atomic_write
 from .materials import CATALOGUE, TABLE_3_1_FRICTION, TABLE_3_1_RESTITUTION
 
 
+# A periodic side must exceed 2 x (largest diameter + 2 Verlet distances): with the engine's
+# Verlet distance of at most 0.05 d_max, 2.2 d_max.  Below it YADE's collider (with
+# allowBiggerThanPeriod, which the floor needs) silently misses contacts across the boundary.
+PERIODIC_MIN_LENGTH = 2.2
+
+
 class ConfigError(ValueError):
     """A scene field has a bad value.  ``field`` is its dotted path."""
 
@@ -483,8 +489,10 @@ def scene_from_dict(data: dict) -> Scene:
     d_min = min(diameter_bounds(c.size_distribution)[0] for c in powder.components)
     for axis in ("length_x", "length_y"):
         length = getattr(box, axis)
-        if box.kind == "periodic" and length < 2 * d_max:
-            raise ConfigError(f"box.{axis}", length, f"must be >= 2 x the largest diameter ({2 * d_max:.4g} m) in a periodic box")
+        if box.kind == "periodic" and length < PERIODIC_MIN_LENGTH * d_max:
+            raise ConfigError(f"box.{axis}", length, f"must be >= {PERIODIC_MIN_LENGTH} x the largest diameter "
+                              f"({PERIODIC_MIN_LENGTH * d_max:.4g} m) in a periodic box: YADE's periodic collider "
+                              "misses contacts of a sphere whose bounding box exceeds half the period")
         if box.kind == "walled" and length <= d_max:
             raise ConfigError(f"box.{axis}", length, f"must be > the largest diameter ({d_max:.4g} m)")
 

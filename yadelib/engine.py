@@ -145,10 +145,15 @@ class YadeScene:
                 et=MatchMaker(matches=e_in),
                 frictAngle=MatchMaker(matches=self.pair_table(lambda a, b: math.atan(contact.pair_friction(a, b)))))
             law2 = Law2_ScGeom_ViscElPhys_Basic()
+        from .psd import diameter_bounds
+
         r_min = min(contact._extreme_particles(scene), key=lambda t: t[2])[2]
+        d_max = max(diameter_bounds(c.size_distribution)[1] for c in scene.powder.components)
+        # <= 0.05 d_max keeps every bounding box below half a period (config.PERIODIC_MIN_LENGTH)
+        verlet = min(0.2 * r_min, 0.05 * d_max)
         O.engines = [
             ForceResetter(),
-            InsertionSortCollider([Bo1_Sphere_Aabb(), Bo1_Box_Aabb()], verletDist=0.2 * r_min,
+            InsertionSortCollider([Bo1_Sphere_Aabb(), Bo1_Box_Aabb()], verletDist=verlet,
                                   allowBiggerThanPeriod=True, sortAxis=2, label="collider"),
             InteractionLoop([Ig2_Sphere_Sphere_ScGeom(), Ig2_Box_Sphere_ScGeom()], [ip2], [law2], label="loop"),
             NewtonIntegrator(damping=0.0, gravity=(0, 0, -scene.gravity), label="newton"),
