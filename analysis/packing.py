@@ -97,14 +97,16 @@ class BulkWindow:
         return sphere_box_volume(positions, radii, self.low, self.high, self.periods)
 
 
-def height_map(bed, cell=None):
+def cell_top_heights(bed, cell=None):
     """(x_edges, y_edges, heights) [m]: the highest sphere top z + r over the spheres whose
     centres lie in each square x-y cell of side ``cell`` (default one mean diameter); empty
-    cells get the floor height.  heights has shape (len(x_edges) - 1, len(y_edges) - 1)."""
+    cells get the floor height.  heights has shape (len(x_edges) - 1, len(y_edges) - 1).
+    A coarse, robust surface for placing the bulk window; the surface itself (sphere caps on a
+    fine grid, roughness) is ``analysis.surface.height_map``."""
     if cell is None:
         cell = mean_diameter(bed)
     if not cell > 0:
-        raise ValueError(f"height_map cell={cell!r}: must be > 0 [m]")
+        raise ValueError(f"cell_top_heights cell={cell!r}: must be > 0 [m]")
     lengths = bed.box_lengths
     counts = np.maximum(1, np.floor(lengths[:2] / cell).astype(int))
     x_edges = np.linspace(bed.box_low[0], bed.box_high[0], counts[0] + 1)
@@ -118,9 +120,9 @@ def height_map(bed, cell=None):
 
 
 def top_surface_height(bed, cell=None) -> float:
-    """Height [m] of the bed's top surface: the mean of ``height_map`` (see the module
+    """Height [m] of the bed's top surface: the mean of ``cell_top_heights`` (see the module
     docstring)."""
-    return float(np.mean(height_map(bed, cell)[2]))
+    return float(np.mean(cell_top_heights(bed, cell)[2]))
 
 
 def bulk_window(bed, margin=None, floor_margin=None, top_margin=None, wall_margin=None,

@@ -147,14 +147,20 @@ class Deposition:
         return self.n_total - len(self.queue)
 
     def surface_height(self) -> float:
-        """Bed surface [m]: the top of the highest resting sphere (speed < 0.05 sqrt(g d))."""
+        """Bed surface [m]: the top of the highest resting sphere, i.e. one that is slow (speed
+        < 0.05 sqrt(g d)) and touches something (a particle at the apex of a bounce or just
+        inserted is slow too, but touches nothing)."""
         if not self.ys.sphere_ids:
             return 0.0
+        O = self.engine.O
         pos, vel, _, radii, _ = self.ys.sphere_arrays()
-        slow = np.linalg.norm(vel, axis=1) < 0.05 * math.sqrt(self.scene.gravity * 2 * radii.mean())
-        if not slow.any():
-            return 0.0
-        return float(np.max(pos[slow, 2] + radii[slow]))
+        slow = np.flatnonzero(np.linalg.norm(vel, axis=1) < 0.05 * math.sqrt(self.scene.gravity * 2 * radii.mean()))
+        tops = pos[slow, 2] + radii[slow]
+        for k in np.argsort(-tops):
+            body = O.bodies[self.ys.sphere_ids[slow[k]]]
+            if any(i.isReal for i in body.intrs()):
+                return float(tops[k])
+        return 0.0
 
     def insertion_bottom(self) -> float:
         ins = self.scene.insertion
