@@ -209,3 +209,18 @@ def test_yade_batch_gives_one_result_per_row_and_keeps_going_past_a_bad_row(tmp_
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert os.path.getmtime(rows[0] / "bed.npz") == mtime
     assert "done already" in (logs / "good_a.log").read_text()
+
+
+def test_energy_tracking_agrees_with_the_potential_energy_released(tmp_path):
+    from yadelib.deposition import Deposition
+    from yadelib.engine import O
+
+    scene = load_scene(SMALL).with_overrides({"checks.track_energy": True})
+    run = Deposition(scene, str(tmp_path), progress=False)
+    bed = run.run()
+    work = np.asarray(bed.history["gravity_work"])
+    kinetic = np.asarray(bed.history["kinetic_energy"])
+    assert bed.status == "settled" and len(work) == len(bed.history["time"])
+    assert np.all(kinetic <= work * 1.02)  # gravity is the only source of energy
+    released = sum(run.mass_of[b] * scene.gravity * (run.z0[b] - O.bodies[b].state.pos[2]) for b in run.z0)
+    assert work[-1] == pytest.approx(released, rel=1e-3)

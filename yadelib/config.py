@@ -212,7 +212,9 @@ class Stopping:
 @dataclass(frozen=True)
 class Checks:
     """Invariants checked during a run.  ``max_overlap_fraction``: largest allowed overlap /
-    diameter of the smaller particle; ``track_energy``: YADE's energy balance (costs time)."""
+    diameter of the smaller particle; ``track_energy``: YADE's energy tracking (``O.trackEnergy``),
+    whose work of gravity bounds the kinetic energy in the invariant check and is kept in the
+    history (costs time)."""
 
     max_overlap_fraction: float = 0.05
     track_energy: bool = False

@@ -12,7 +12,8 @@ to the fractions up to rounding), and then repeats:
   the invariants: particle count, finite positions and velocities, every particle inside the
   box, the largest overlap below ``checks.max_overlap_fraction`` of the smaller diameter,
   and the kinetic energy not above the potential energy released since insertion (plus the
-  energy given at insertion).  A violation stops the run with :class:`UnstableRun`, a message
+  energy given at insertion; with ``checks.track_energy`` also YADE's own ``gravWork``, kept
+  in the history with the kinetic energy).  A violation stops the run with :class:`UnstableRun`, a message
   naming the particle, the step and the time step, and the state so far saved with status
   ``unstable``;
 * record KE* = (translational + rotational KE) / (N m_mean g d_mean).
@@ -136,6 +137,7 @@ class Deposition:
         self.mass_of = {}
         self._last_checkpoint = time.time()
         self.deferred_total = 0
+        self.gravity_work0 = -float(dict(engine.O.energy.items()).get("gravWork", 0.0)) if scene.checks.track_energy else 0.0
 
     # ------------------------------------------------------------------ pieces
     @property
@@ -299,6 +301,12 @@ class Deposition:
         ke = 0.5 * float(np.sum(mass * np.sum(vel ** 2, 1))) + 0.4 * float(np.sum(mass * radii ** 2 * np.sum(angvel ** 2, 1)))
         released = sum(self.mass_of[b] * (scene.gravity * (self.z0[b] - O.bodies[b].state.pos[2])
                                           + 0.5 * scene.insertion.velocity ** 2) for b in self.z0)
+        if scene.checks.track_energy:
+            # YADE's own account of the work gravity has done on every body since this run began
+            gravity_work = -float(dict(O.energy.items()).get("gravWork", 0.0)) - self.gravity_work0
+            self.history.setdefault("gravity_work", []).append(gravity_work)
+            self.history.setdefault("kinetic_energy", []).append(ke)
+            released = max(released, gravity_work)
         allowance = 0.02 * abs(released) + 1e-3 * len(ids) * self.ke_scale
         if ke > released + allowance + self.preexisting_energy:
             raise UnstableRun(f"kinetic energy {ke:.4g} J exceeds the {released:.4g} J that gravity has supplied {where}: "
@@ -399,6 +407,7 @@ class Deposition:
             "quiet_checks": self.quiet_checks, "wall_time": self.wall_time(), "steps0": self.steps0,
             "rng": self.rng.bit_generator.state, "layer": self.layer, "first_particle_id": self.first_particle_id,
             "preexisting": self.preexisting, "preexisting_energy": self.preexisting_energy,
+            "gravity_work0": self.gravity_work0,
             "deferred_total": self.deferred_total, "radii": self.radii.tolist(), "material_names": self.material_names,
             "sim_file": os.path.basename(sim), "time": O.time, "iter": O.iter,
         }
@@ -453,6 +462,7 @@ class Deposition:
         self.deferred_total = state["deferred_total"]
         self.preexisting = state["preexisting"]
         self.preexisting_energy = state["preexisting_energy"]
+        self.gravity_work0 = state.get("gravity_work0", 0.0)
         self.log(f"[{scene.name}] resumed at t = {engine.O.time:.4f} s ({self.n_inserted}/{self.n_total} inserted)")
         return self
 
