@@ -71,15 +71,17 @@ def check_scene_runnable(scene):
     check_group_fits(scene, group_volume)
     ins = scene.insertion
     if not ins.follow_surface:
-        # the bed must stay below the insertion volume: estimate its height at a loose packing
-        phi = min(ins.assumed_packing_fraction, 0.5)
+        # the bed must stay below the insertion volume: its height at the assumed packing
+        # fraction, plus one largest diameter for the spheres that stick out of its surface
+        # (the run itself stops if the surface does reach the volume)
+        phi = ins.assumed_packing_fraction
         height = target_particle_count(scene) * psd.mixture_mean_particle_volume(scene.powder) / (
             scene.box.length_x * scene.box.length_y * phi)
         if height + 2 * r_max > ins.z_bottom:
             raise ConfigError("insertion.z_bottom", ins.z_bottom,
                               f"must lie above the bed: {target_particle_count(scene)} particles make a bed about "
-                              f"{height:.3g} m high (at packing fraction {phi}); raise z_bottom above "
-                              f"{height + 2 * r_max:.3g} m or set insertion.follow_surface = true")
+                              f"{height:.3g} m high (at insertion.assumed_packing_fraction = {phi}); raise z_bottom "
+                              f"above {height + 2 * r_max:.3g} m or set insertion.follow_surface = true")
     if scene.box.kind == "walled":
         for axis in ("length_x", "length_y"):
             if getattr(scene.box, axis) < 2 * r_max * 1.0001:
