@@ -491,7 +491,7 @@ def scene_from_dict(data: dict) -> Scene:
     d_min = min(diameter_bounds(c.size_distribution)[0] for c in powder.components)
     for axis in ("length_x", "length_y"):
         length = getattr(box, axis)
-        if box.kind == "periodic" and length < PERIODIC_MIN_LENGTH * d_max:
+        if box.kind == "periodic" and length < PERIODIC_MIN_LENGTH * d_max * (1 - 1e-12):
             raise ConfigError(f"box.{axis}", length, f"must be >= {PERIODIC_MIN_LENGTH} x the largest diameter "
                               f"({PERIODIC_MIN_LENGTH * d_max:.4g} m) in a periodic box: YADE's periodic collider "
                               "misses contacts of a sphere whose bounding box exceeds half the period")

@@ -185,7 +185,7 @@ class Deposition:
             raise UnstableRun(f"the bed surface ({surface:.4g} m) has reached the insertion volume (bottom {zb:.4g} m) "
                               f"with {len(self.queue)} particles still to insert: raise insertion.z_bottom or "
                               "set insertion.follow_surface = true")
-        low, high = insertion_region(self.scene, zb, self.r_max)
+        low, high = insertion_region(self.scene, zb)
         per = (box.length_x, box.length_y) if box.kind == "periodic" else (0.0, 0.0)
         # particles already in (or near) the insertion volume must not be overlapped
         existing_pos, existing_r = None, None

@@ -34,14 +34,14 @@ def target_particle_count(scene) -> int:
                             * ins.assumed_packing_fraction / v_mean)))
 
 
-def insertion_region(scene, z_bottom=None, r_max=0.0):
-    """(low, high) corners [m] of the volume where centres may go: the box area (less r_max
-    from side walls of a walled box) between z_bottom and z_bottom + thickness."""
+def insertion_region(scene, z_bottom=None):
+    """(low, high) corners [m] of the insertion volume: the box area between z_bottom and
+    z_bottom + thickness.  ``place_group`` keeps each sphere inside it (one radius from the
+    side walls of a walled box; across the sides of a periodic one)."""
     box, ins = scene.box, scene.insertion
     zb = ins.z_bottom if z_bottom is None else z_bottom
     zt = zb + (ins.z_top - ins.z_bottom)
-    margin = 0.0 if box.kind == "periodic" else r_max
-    return (np.array([margin, margin, zb]), np.array([box.length_x - margin, box.length_y - margin, zt]))
+    return (np.array([0.0, 0.0, zb]), np.array([box.length_x, box.length_y, zt]))
 
 
 def check_group_fits(scene, group_volume: float):
