@@ -1,6 +1,10 @@
 """One self-contained HTML report per run: figures (embedded PNG), the numbers with their
 units, and each bed's provenance and scene; for one bed or several overlaid (e.g. YADE
-against LAMMPS, before and after levelling).
+against LAMMPS, before and after levelling).  With ``groups`` (one group name per bed, e.g.
+the engine), the report opens with the mean +- s.d. of each group
+(:func:`group_statistics`), the difference of each group from the first with its combined
+spread (:func:`group_differences`), and the overlays coloured by group (thin: each bed,
+thick: the group mean).
 
 The file has no external references (figures are base64 ``data:`` URIs), opens in any
 browser, and is written atomically (``yadelib.fileio.atomic_write``).  The numbers are those
@@ -106,15 +110,207 @@ def figures(analyses, labels) -> list:
     return out
 
 
-def _numbers_table(analyses, labels) -> str:
-    keys = [k for k in QUANTITIES if any(k in a.numbers for a in analyses)]
-    keys += sorted({k for a in analyses for k in a.numbers if k not in QUANTITIES})
+# ----------------------------------------------------------------------------- groups (e.g. engines x seeds)
+
+def _number(value):
+    if isinstance(value, bool) or value is None or isinstance(value, (str, list, tuple, dict)):
+        return None
+    v = float(value)
+    return v if math.isfinite(v) else None
+
+
+def group_statistics(numbers, groups, keys=None) -> dict:
+    """{group: {key: {"mean", "sd", "n", "values"}}} of the numeric values of each key over the
+    beds of each group (in order of first appearance).  numbers: one dict per bed (as
+    :func:`analysis.measure.measure`); groups: one group name per bed.  sd is the sample
+    standard deviation (ddof = 1; NaN for a single bed); values that are absent, NaN or not
+    numbers are left out (n counts the rest)."""
+    numbers, groups = list(numbers), list(groups)
+    if len(numbers) != len(groups):
+        raise ValueError(f"group_statistics: {len(groups)} groups given for {len(numbers)} beds")
+    if keys is None:
+        keys = [k for k in QUANTITIES if any(_number(nb.get(k)) is not None for nb in numbers)]
+    out = {}
+    for g in dict.fromkeys(groups):
+        out[g] = {}
+        for k in keys:
+            vals = [_number(nb.get(k)) for nb, gg in zip(numbers, groups) if gg == g]
+            vals = [v for v in vals if v is not None]
+            n = len(vals)
+            out[g][k] = {"mean": float(np.mean(vals)) if n else float("nan"),
+                         "sd": float(np.std(vals, ddof=1)) if n > 1 else float("nan"),
+                         "n": n, "values": vals}
+    return out
+
+
+def group_differences(stats, reference=None, tolerances=None) -> dict:
+    """{group: {key: {...}}} of each group's mean minus the reference group's (default the first):
+    ``difference``; ``spread`` = sqrt(sd_a^2 + sd_b^2), the seed-to-seed spread of a
+    difference of one bed of each group; ``standard_error`` = sqrt(sd_a^2/n_a + sd_b^2/n_b)
+    of the difference of the means; ``within_spread`` = |difference| <= spread (None when a
+    spread is unknown); ``tolerance`` and ``within_tolerance`` = |difference| <= tolerance for
+    keys in ``tolerances`` ({key: absolute tolerance}).  Signs: reference - group."""
+    names = list(stats)
+    if not names:
+        raise ValueError("group_differences: no groups")
+    reference = names[0] if reference is None else reference
+    if reference not in stats:
+        raise ValueError(f"group_differences reference {reference!r}: must be one of {names}")
+    tolerances = tolerances or {}
+    out = {}
+    for g in names:
+        if g == reference:
+            continue
+        out[g] = {}
+        for k, a in stats[reference].items():
+            b = stats[g].get(k)
+            if b is None or not (a["n"] and b["n"]):
+                continue
+            diff = a["mean"] - b["mean"]
+            spread = math.hypot(a["sd"], b["sd"])
+            se = math.sqrt(a["sd"] ** 2 / a["n"] + b["sd"] ** 2 / b["n"]) if a["n"] > 1 and b["n"] > 1 else float("nan")
+            row = {"difference": diff, "spread": spread, "standard_error": se,
+                   "within_spread": bool(abs(diff) <= spread) if math.isfinite(spread) else None}
+            if tolerances.get(k) is not None:
+                row["tolerance"] = float(tolerances[k])
+                row["within_tolerance"] = bool(abs(diff) <= tolerances[k])
+            out[g][k] = row
+    return out
+
+
+def _pm(mean, sd) -> str:
+    if not math.isfinite(mean):
+        return _DASH
+    return _format(mean) + (f" ± {_format(sd)}" if math.isfinite(sd) else "")
+
+
+def group_table_rows(stats, differences=None, reference=None, quantities=None, keys=None) -> list:
+    """The rows (lists of strings) of the group table: quantity, unit, mean +- s.d. (n) per group,
+    then per other group "reference - group", "spread", "within spread", "within tolerance"."""
+    quantities = {**QUANTITIES, **(quantities or {})}
+    names = list(stats)
+    reference = names[0] if reference is None else reference
+    others = [g for g in names if g != reference]
+    differences = differences or {}
+    keys = keys or list(next(iter(stats.values())).keys())
+    head = ["quantity", "unit"] + [f"{g} (mean ± s.d.)" for g in names]
+    for g in others:
+        head += [f"{reference} − {g}", "spread", "within spread", "target", "within target"]
+    rows = [head]
+    for k in keys:
+        row = [k, quantities.get(k, ("", ""))[0]]
+        row += [_pm(stats[g][k]["mean"], stats[g][k]["sd"]) + f" (n={stats[g][k]['n']})" for g in names]
+        for g in others:
+            d = differences.get(g, {}).get(k)
+            if d is None:
+                row += [_DASH] * 5
+                continue
+            flag = {True: "yes", False: "NO", None: _DASH}
+            row += [_format(d["difference"]), _format(d["spread"]), flag[d["within_spread"]],
+                    f"±{_format(d['tolerance'])}" if "tolerance" in d else _DASH,
+                    flag[d.get("within_tolerance")] if "tolerance" in d else _DASH]
+        rows.append(row)
+    return rows
+
+
+def group_table_html(stats, differences=None, reference=None, quantities=None, keys=None) -> str:
+    rows = group_table_rows(stats, differences, reference, quantities, keys)
+    quantities = {**QUANTITIES, **(quantities or {})}
+    out = ["<tr>" + "".join(f"<th{' class=key' if i == 0 else ''}>{html.escape(c)}</th>" for i, c in enumerate(rows[0]))
+           + "<th class='key'>meaning</th></tr>"]
+    for row in rows[1:]:
+        desc = quantities.get(row[0], ("", ""))[1]
+        out.append("<tr>" + "".join(f"<td{' class=key' if i == 0 else ''}>{html.escape(c)}</td>" for i, c in enumerate(row))
+                   + f"<td class='desc'>{html.escape(desc)}</td></tr>")
+    return "<table>" + "\n".join(out) + "</table>"
+
+
+def group_table_markdown(stats, differences=None, reference=None, quantities=None, keys=None) -> str:
+    rows = group_table_rows(stats, differences, reference, quantities, keys)
+    lines = ["| " + " | ".join(rows[0]) + " |", "|" + "---|" * len(rows[0])]
+    lines += ["| " + " | ".join(r) + " |" for r in rows[1:]]
+    return "\n".join(lines) + "\n"
+
+
+def group_figures(analyses, groups) -> list:
+    """[(title, caption, base64 PNG)]: phi(z), P(Z) and g(r), g(xi) of the beds coloured by
+    group (thin lines: each bed; thick: the group mean; P(Z): group mean with s.d. bars)."""
+    import matplotlib.pyplot as plt
+
+    names = list(dict.fromkeys(groups))
+    colours = {g: f"C{k}" for k, g in enumerate(names)}
+    out = []
+
+    fig, ax = plt.subplots(figsize=(6.0, 4.8))
+    for a, g in zip(analyses, groups):
+        d = a.profile.mean_diameter
+        ax.plot(a.profile.packing_fraction, a.profile.z / d, color=colours[g], lw=0.7, alpha=0.7)
+    for g in names:
+        members = [a for a, gg in zip(analyses, groups) if gg == g]
+        lo = np.mean([a.window.low[2] / a.profile.mean_diameter for a in members])
+        hi = np.mean([a.window.high[2] / a.profile.mean_diameter for a in members])
+        ax.axhspan(lo, hi, color=colours[g], alpha=0.06, lw=0)
+        ax.plot([], [], color=colours[g], label=f"{g} ({len(members)} beds)")
+    ax.set_xlabel("packing fraction \u03c6(z) [-]")
+    ax.set_ylabel("z / d_mean [-]")
+    ax.set_xlim(0, None)
+    ax.legend(fontsize="small")
+    ax.set_title("Packing fraction profile")
+    out.append(("Packing fraction profile, by group", "\u03c6(z) in slabs of d_mean/20, one line per bed, coloured "
+                "by group; shaded: the bulk windows (group mean).", _png(fig)))
+
+    fig, ax = plt.subplots(figsize=(6.0, 4.2))
+    width = 0.8 / len(names)
+    zmax = max(len(a.numbers.get("coordination_distribution") or []) for a in analyses)
+    for k, g in enumerate(names):
+        dists = np.zeros((0, zmax))
+        for a, gg in zip(analyses, groups):
+            if gg == g:
+                dist = np.asarray(a.numbers.get("coordination_distribution") or [], float)
+                dists = np.vstack([dists, np.pad(dist, (0, zmax - len(dist)))])
+        zs = np.arange(zmax)
+        mean = dists.mean(0)
+        sd = dists.std(0, ddof=1) if len(dists) > 1 else None
+        zm = np.mean([a.numbers["coordination_number_mean"] for a, gg in zip(analyses, groups) if gg == g])
+        ax.bar(zs - 0.4 + width * (k + 0.5), mean, width=width, yerr=sd, color=colours[g], capsize=2,
+               label=f"{g}: <Z> = {zm:.3f}")
+    ax.set_xlabel("coordination number Z [-]")
+    ax.set_ylabel("fraction of bulk particles [-]")
+    ax.legend(fontsize="small")
+    ax.set_title("Coordination number")
+    out.append(("Coordination number, by group", "P(Z) of the bulk particles (geometric contacts), mean over "
+                "the beds of each group, bars: \u00b1 s.d.", _png(fig)))
+
+    for variable, title in (("r", "Pair correlation g(r)"), ("xi", "Pair correlation g(\u03be)")):
+        fig, ax = plt.subplots(figsize=(6.0, 4.2))
+        for g in names:
+            members = [a for a, gg in zip(analyses, groups) if gg == g]
+            curves = [(a.pair_correlation.r_over_d, a.pair_correlation.g) if variable == "r"
+                      else (a.pair_correlation.xi, a.pair_correlation.g_xi) for a in members]
+            for x, y in curves:
+                ax.plot(x, y, color=colours[g], lw=0.5, alpha=0.5)
+            x0 = curves[0][0]
+            ys = np.array([np.interp(x0, x, y) for x, y in curves])
+            ax.plot(x0, ys.mean(0), color=colours[g], lw=1.5, label=f"{g} (mean of {len(members)})")
+        ax.axhline(1.0, color="0.6", lw=0.5)
+        ax.set_xlabel("r / d_mean [-]" if variable == "r" else "\u03be = r / (R_i + R_j) [-]")
+        ax.set_ylabel("g(r) [-]" if variable == "r" else "g(\u03be) [-]")
+        ax.legend(fontsize="small")
+        ax.set_title(title)
+        out.append((f"{title}, by group", "Thin: each bed; thick: the group mean (on the first bed's bins).", _png(fig)))
+    return out
+
+
+def _numbers_table(analyses, labels, quantities=None) -> str:
+    quantities = {**QUANTITIES, **(quantities or {})}
+    keys = [k for k in quantities if any(k in a.numbers for a in analyses)]
+    keys += sorted({k for a in analyses for k in a.numbers if k not in quantities})
     head = "".join(f"<th>{html.escape(lab or 'bed')}</th>" for lab in labels)
     rows = [f"<tr><th class='key'>quantity</th><th>unit</th>{head}<th class='key'>meaning</th></tr>"]
     for k in keys:
         if any(isinstance(a.numbers.get(k), (list, tuple)) for a in analyses):
             continue
-        unit, desc = QUANTITIES.get(k, ("", ""))
+        unit, desc = quantities.get(k, ("", ""))
         cells = "".join(f"<td>{_format(a.numbers[k]) if k in a.numbers else _DASH}</td>" for a in analyses)
         rows.append(f"<tr><td class='key'>{html.escape(k)}</td><td>{html.escape(unit)}</td>{cells}"
                     f"<td class='desc'>{html.escape(desc)}</td></tr>")
@@ -145,9 +341,14 @@ def _provenance(a, label) -> str:
     return "\n".join(parts)
 
 
-def report_html(items, labels=None, title=None, options=None) -> str:
+def report_html(items, labels=None, title=None, options=None, groups=None, tolerances=None, quantities=None,
+                keys=None, notes=None) -> str:
     """The report's HTML text.  items: a Bed or BedAnalysis, or a list of them (overlaid);
-    options: keyword arguments of :func:`analysis.measure.analyse` for beds."""
+    options: keyword arguments of :func:`analysis.measure.analyse` for beds.  groups: one
+    group name per item (the first group is the reference of the differences), with
+    ``tolerances`` ({key: absolute tolerance}) and ``keys`` (the rows of the group table,
+    default every numeric quantity); quantities: {key: (unit, meaning)} of numbers beyond
+    ``QUANTITIES``; notes: an HTML fragment put after the group table."""
     if not isinstance(items, (list, tuple)):
         items = [items]
     if not items:
@@ -164,7 +365,20 @@ def report_html(items, labels=None, title=None, options=None) -> str:
     body = [f"<h1>{html.escape(title)}</h1>",
             f"<p>Written {stamp} by <code>analysis.report</code>. Packing parameters of seed section 3.2.3; "
             "SI units; lengths in figures as labelled.</p>",
-            "<h2>Numbers</h2>", _numbers_table(analyses, labels), "<h2>Figures</h2>"]
+            ]
+    if groups is not None:
+        groups = list(groups)
+        if len(groups) != len(analyses):
+            raise ValueError(f"report groups: {len(groups)} given for {len(analyses)} beds")
+        stats = group_statistics([a.numbers for a in analyses], groups, keys)
+        diffs = group_differences(stats, tolerances=tolerances)
+        body += ["<h2>By group: mean \u00b1 s.d.</h2>", group_table_html(stats, diffs, quantities=quantities, keys=keys)]
+        if notes:
+            body.append(notes)
+        for fig_title, caption, png in group_figures(analyses, groups):
+            body.append(f"<figure><img alt='{html.escape(fig_title)}' src='data:image/png;base64,{png}'>"
+                        f"<figcaption><b>{html.escape(fig_title)}.</b> {html.escape(caption)}</figcaption></figure>")
+    body += ["<h2>Numbers</h2>", _numbers_table(analyses, labels, quantities), "<h2>Figures</h2>"]
     for fig_title, caption, png in figures(analyses, labels):
         body.append(f"<figure><img alt='{html.escape(fig_title)}' src='data:image/png;base64,{png}'>"
                     f"<figcaption><b>{html.escape(fig_title)}.</b> {html.escape(caption)}</figcaption></figure>")
@@ -176,7 +390,7 @@ def report_html(items, labels=None, title=None, options=None) -> str:
             + _CSS + "</style></head><body>\n" + "\n".join(body) + "\n</body></html>\n")
 
 
-def write_report(path, items, labels=None, title=None, options=None) -> str:
+def write_report(path, items, labels=None, title=None, options=None, **group_options) -> str:
     """Write the report (see :func:`report_html`) to ``path`` atomically; returns the path."""
-    atomic_write(path, report_html(items, labels=labels, title=title, options=options))
+    atomic_write(path, report_html(items, labels=labels, title=title, options=options, **group_options))
     return str(path)
