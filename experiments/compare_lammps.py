@@ -61,15 +61,25 @@ COMPARED = {
     "g_first_peak_height": None,
     "g_xi_first_peak_position": None,
     "g_xi_first_peak_height": None,
+    "coordination_number_mean_gap_1pct": None,
+    "overlap_mean_relative": None,
+    "packing_fraction_floor_layer": None,
+    "floor_contacts": None,
+    "n_bulk": None,
     "bed_height": None,
     "bed_top": None,
     "n_particles": None,
+    "ke_star_final": None,
     "steps": None,
     "simulated_time_s": None,
     "wall_time_s": None,
     "particle_steps_per_s": None,
 }
 RUN_QUANTITIES = {
+    "coordination_number_mean_gap_1pct": ("-", "mean Z of bulk particles, geometric contacts with a gap of 1 % of d_mean"),
+    "overlap_mean_relative": ("-", "mean overlap / d_mean of the particle contacts of bulk particles (geometry)"),
+    "packing_fraction_floor_layer": ("-", "mean of phi(z) from the floor to 2 d_mean (the floor layer)"),
+    "ke_star_final": ("-", "KE* at the end of the run"),
     "steps": ("-", "time steps of the run (insertion and settling)"),
     "simulated_time_s": ("s", "simulated time of the run"),
     "wall_time_s": ("s", "wall time of the run (shared 2-core machine, 1 thread)"),
@@ -179,14 +189,35 @@ def collect(scene, engines, n_seeds, runs_dir, log=print) -> list:
     return out
 
 
+def diagnostics(a) -> dict:
+    """Numbers beyond analysis.measure that show where two engines' beds differ: Z with a 1 %
+    gap (how many pairs nearly touch), the mean relative overlap of bulk contacts, the floor
+    layer's phi, the final KE*."""
+    from analysis.coordination import CoordinationNumber, geometric_contacts
+
+    bed, d = a.bed, a.numbers["mean_diameter"]
+    z_gap = CoordinationNumber("geometry", gap=0.01 * d, window=a.window).compute(bed).mean
+    pairs, overlaps = geometric_contacts(bed)
+    inside = a.window.contains(bed.positions)
+    sel = inside[pairs[:, 0]] | inside[pairs[:, 1]] if len(pairs) else np.zeros(0, bool)
+    floor = a.profile.z <= 2.0 * d
+    hist = bed.history or {}
+    return {"coordination_number_mean_gap_1pct": float(z_gap),
+            "overlap_mean_relative": float(np.mean(overlaps[sel]) / d) if np.any(sel) else float("nan"),
+            "packing_fraction_floor_layer": float(np.mean(a.profile.packing_fraction[floor])),
+            "ke_star_final": float(hist["ke_star"][-1]) if len(hist.get("ke_star", [])) else float("nan")}
+
+
 def analyse_beds(runs, options=None) -> list:
-    """BedAnalysis per run, its numbers extended by :func:`run_quantities` and engine/seed."""
+    """BedAnalysis per run, its numbers extended by :func:`run_quantities`, :func:`diagnostics`
+    and engine/seed."""
     from analysis.measure import analyse
 
     analyses = []
     for engine, seed, bed in runs:
         a = analyse(bed, **(options or {}))
         a.numbers.update(run_quantities(bed))
+        a.numbers.update(diagnostics(a))
         a.numbers.update({"compared_engine": engine, "seed": seed})
         analyses.append(a)
     return analyses
