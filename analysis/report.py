@@ -62,12 +62,15 @@ def _format(value) -> str:
     return html.escape(str(value))
 
 
-def figures(analyses, labels) -> list:
-    """[(title, caption, base64 PNG)] of the standard figures of the analysed beds."""
+def figures(analyses, labels, side_views=None) -> list:
+    """[(title, caption, base64 PNG)] of the standard figures of the analysed beds;
+    side_views: indices of the beds drawn in side view (default all)."""
     import matplotlib.pyplot as plt
 
     out = []
-    for a, label in zip(analyses, labels):
+    for k, (a, label) in enumerate(zip(analyses, labels)):
+        if side_views is not None and k not in side_views:
+            continue
         fig, ax = plt.subplots(figsize=(6.5, 4.5))
         plots.side_view(ax, a.bed, title=label)
         out.append((f"Side view{': ' + label if label else ''}",
@@ -342,13 +345,14 @@ def _provenance(a, label) -> str:
 
 
 def report_html(items, labels=None, title=None, options=None, groups=None, tolerances=None, quantities=None,
-                keys=None, notes=None) -> str:
+                keys=None, notes=None, side_views=None) -> str:
     """The report's HTML text.  items: a Bed or BedAnalysis, or a list of them (overlaid);
     options: keyword arguments of :func:`analysis.measure.analyse` for beds.  groups: one
     group name per item (the first group is the reference of the differences), with
     ``tolerances`` ({key: absolute tolerance}) and ``keys`` (the rows of the group table,
     default every numeric quantity); quantities: {key: (unit, meaning)} of numbers beyond
-    ``QUANTITIES``; notes: an HTML fragment put after the group table."""
+    ``QUANTITIES``; notes: an HTML fragment put after the group table; side_views: indices of
+    the beds drawn in side view (default all; with groups: the first bed of each group)."""
     if not isinstance(items, (list, tuple)):
         items = [items]
     if not items:
@@ -379,7 +383,9 @@ def report_html(items, labels=None, title=None, options=None, groups=None, toler
             body.append(f"<figure><img alt='{html.escape(fig_title)}' src='data:image/png;base64,{png}'>"
                         f"<figcaption><b>{html.escape(fig_title)}.</b> {html.escape(caption)}</figcaption></figure>")
     body += ["<h2>Numbers</h2>", _numbers_table(analyses, labels, quantities), "<h2>Figures</h2>"]
-    for fig_title, caption, png in figures(analyses, labels):
+    if side_views is None and groups is not None:
+        side_views = [groups.index(g) for g in dict.fromkeys(groups)]
+    for fig_title, caption, png in figures(analyses, labels, side_views):
         body.append(f"<figure><img alt='{html.escape(fig_title)}' src='data:image/png;base64,{png}'>"
                     f"<figcaption><b>{html.escape(fig_title)}.</b> {html.escape(caption)}</figcaption></figure>")
     body.append("<h2>Provenance</h2>")
