@@ -236,10 +236,12 @@ def comparison(analyses, engines, tolerances=None) -> dict:
             "differences": group_differences(stats, tolerances={k: v for k, v in tol.items() if v is not None})}
 
 
-def _notes_html(result, runs) -> str:
+def _notes_html(result, runs, missing=()) -> str:
     import html
 
     status = ", ".join(f"{e} seed {s}: {b.status}" for e, s, b in runs)
+    if missing:
+        status += "; NOT FINISHED, left out: " + ", ".join(missing)
     return ("<p>Rows: mean \u00b1 sample s.d. over seeds (n beds). \u201cspread\u201d = sqrt(s.d.\u2081\u00b2 + "
             "s.d.\u2082\u00b2), the seed-to-seed spread of the difference between one bed of each code; "
             "\u201cwithin spread\u201d: |difference| \u2264 spread. Targets of the comparison: \u03c6 within "
@@ -253,6 +255,8 @@ def write_comparison(scene, engines, n_seeds, runs_dir, report_dir, options=None
     from analysis.report import group_table_markdown, write_report
 
     runs = collect(scene, engines, n_seeds, runs_dir, log=log)
+    have = {(e, sd) for e, sd, _ in runs}
+    missing = [f"{e} seed {sd}" for e in engines for sd in range(1, n_seeds + 1) if (e, sd) not in have]
     if not runs:
         log("[compare] no finished runs to analyse")
         return 1
@@ -263,13 +267,14 @@ def write_comparison(scene, engines, n_seeds, runs_dir, report_dir, options=None
     title = f"YADE against LAMMPS: scene {scene.name}, {n_seeds} seeds per code"
     write_report(os.path.join(report_dir, "report.html"), analyses, labels=labels, title=title,
                  options=options, groups=result["groups"], tolerances={k: v for k, v in COMPARED.items() if v},
-                 quantities=RUN_QUANTITIES, keys=list(COMPARED), notes=_notes_html(result, runs))
+                 quantities=RUN_QUANTITIES, keys=list(COMPARED), notes=_notes_html(result, runs, missing))
     table = group_table_markdown(result["statistics"], result["differences"], quantities=RUN_QUANTITIES,
                                  keys=list(COMPARED))
     header = (f"# {title}\n\nScene `{scene.name}` (identity of seed 1: `{scene.with_overrides({'seed': 1}).identity()}`), "
               f"engines {', '.join(engines)}, seeds 1..{n_seeds}. Made by\n\n    OMP_NUM_THREADS=1 /usr/bin/python3 "
               "experiments/compare_lammps.py " + " ".join(sys.argv[1:]) + "\n\n"
-              "mean \u00b1 sample s.d. (n beds); spread = sqrt(sd1^2 + sd2^2); targets: phi \u00b10.005, Z \u00b10.1.\n\n")
+              "mean \u00b1 sample s.d. (n beds); spread = sqrt(sd1^2 + sd2^2); targets: phi \u00b10.005, Z \u00b10.1.\n\n"
+              + (f"Runs not finished, left out: {', '.join(missing)}.\n\n" if missing else ""))
     atomic_write(os.path.join(report_dir, "table.md"), header + table)
     per_bed = [{"label": lab, **{k: v for k, v in a.numbers.items()}, "provenance": a.bed.provenance}
                for lab, a in zip(labels, analyses)]
