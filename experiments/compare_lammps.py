@@ -132,20 +132,9 @@ def run_one(engine, scene, folder, force=False, timeout=None, log=print) -> dict
 
 
 def yade_run(scene_path, folder) -> int:
-    """One YADE deposition (the subprocess of a "yade" run): Deposition(scene, folder).run().
+    """One YADE deposition (the subprocess of a "yade" run): Deposition(scene, folder).run()."""
+    from yadelib import deposition
 
-    yadelib.deposition.check_scene_runnable rejects the reference scene itself: its pre-flight
-    estimate of the bed height at phi = 0.5 plus d_max (953 um) lies above insertion.z_bottom
-    (850 um), while the beds end with their highest sphere near 775 um (both engines).  So that
-    the reference scene runs unchanged, this run keeps that function's group-fit check and
-    skips only the height estimate (the LAMMPS side has no such check)."""
-    from yadelib import deposition, psd
-    from yadelib.insertion import check_group_fits
-
-    def group_fit_only(scene):
-        check_group_fits(scene, scene.insertion.group_size * psd.mixture_mean_particle_volume(scene.powder))
-
-    deposition.check_scene_runnable = group_fit_only
     scene = load_scene(scene_path)
     try:
         bed = deposition.Deposition(scene, folder).run()

@@ -86,7 +86,8 @@ entirely below z_bottom).  ``fix pour`` details that matter:
 Settling (the rule of ``Stopping``): after the last group has left the insertion volume (so
 that particles put at rest in the air do not count as settled), ``fix halt`` checks
 KE* = (KE_trans + KE_rot) / (N m_mean g d_mean) every ``check_interval`` and ends the run below
-``ke_threshold``; ``max_time`` of simulated time ends it as "not settled".
+``ke_threshold`` at two successive checks (the rule of ``yadelib.deposition``); ``max_time``
+of simulated time ends it as "not settled".
 
 Differences from the YADE side that remain (granular_tsuji): the floor is a true plane here
 (R_e = R, m* = m; YADE's Box contact uses a smaller effective radius, slightly softer);
@@ -526,9 +527,15 @@ def input_script(setup: LammpsSetup) -> str:
             add(f"if \"$(step) < {n_max}\" then \"run {n_max} upto post no\"")
             add("unfix           wait")
         add(f"if \"$(step) >= {n_max}\" then \"jump SELF finish\"")
-    add("# ---- settling: KE* < ke_threshold, checked every check_interval, until max_time")
+    add("# ---- settling: KE* < ke_threshold at two successive checks (as yadelib.deposition), until max_time")
+    add("label           settle_loop")
     add(f"fix             settle all halt {setup.n_check} v_ke_star < {_g(s.stopping.ke_threshold)} error continue")
     add(f"if \"$(step) < {n_max}\" then \"run {n_max} upto post no\"")
+    add("unfix           settle")
+    add(f"if \"$(step) >= {n_max}\" then \"jump SELF finish\"")
+    add(f"run             {setup.n_check} post no    # the second check, one check interval later")
+    add(f"if \"$(v_ke_star) < {_g(s.stopping.ke_threshold)}\" then \"jump SELF finish\"")
+    add("jump            SELF settle_loop")
     add("label           finish")
     add(f"write_dump      all custom {DUMP_NAME} id type x y z radius vx vy vz omegax omegay omegaz "
         "modify format float %.17g")
