@@ -122,10 +122,25 @@ def varied_columns(rows):
     return names
 
 
+# last part of a scene field -> axis label
+FIELD_LABELS = {"friction": "friction coefficient \u03bc", "restitution": "coefficient of restitution e",
+                "youngs_modulus": "Young's modulus E [Pa]"}
+
+
+SYMBOLS = {"friction": "\u03bc", "restitution": "e", "youngs_modulus": "E", "psd_width": "s.d./mean"}
+
+
+def x_symbol(name):
+    """Short name of a varied parameter for legends."""
+    return SYMBOLS.get(name.replace("__", ".").split(".")[-1], name)
+
+
 def x_label(name):
     if name in DERIVED:
         return DERIVED[name][1]
-    return name.replace("__", ".")
+    path = name.replace("__", ".")
+    last = path.split(".")[-1]
+    return f"{FIELD_LABELS[last]} ({path})" if last in FIELD_LABELS else path
 
 
 def x_value(name, scene, values):
@@ -288,7 +303,7 @@ def study_figure(rows, points, xs):
             if not isinstance(pts[0]["x"][0], (int, float)):
                 continue
             color = f"C{k}"
-            tag = ", ".join(f"{x_label(n)} = {v}" for n, v in zip(xs[1:], rest))
+            tag = ", ".join(f"{x_symbol(n)} = {v}" for n, v in zip(xs[1:], rest))
             x = np.array([p["x"][0] for p in pts], float)
             m = np.array([p["mean"][q] for p in pts]) * scale
             s = np.array([p["std"][q] for p in pts]) * scale
@@ -323,7 +338,7 @@ def overlay_figures(rows, points, xs):
         first = next(r for r in rows if r.ok and _key(r.x) == _key(p["x"]))
         # analysed as measure() does: g(r) range capped at half the period
         beds.append(analyse(Bed.load(os.path.join(first.folder, "bed.npz"))))
-        labels.append(", ".join(f"{x_label(n).split(' [')[0]} = {_fmt(v, 3)}" for n, v in zip(xs, p["x"])) + f" (seed {first.seed})")
+        labels.append(", ".join(f"{x_symbol(n)} = {_fmt(v, 3)}" for n, v in zip(xs, p["x"])) + f" (seed {first.seed})")
     out = []
     if not beds:
         return out
