@@ -8,6 +8,8 @@
 # -j: parallel yade-batch jobs (default 1: the cores are shared; use -j2 on an idle machine).
 # Beds go to results/studies/runs/ (shared by all studies: a point common to two studies is
 # computed once), yade-batch logs to results/studies/logs/NAME/.
+# Do not edit a table while yade-batch runs it: each job reads its row by line number when it
+# starts (YADE_BATCH=table:LINE), so an inserted or deleted line shifts the rows of later jobs.
 set -e
 cd "$(dirname "$0")/.."
 JOBS=1
