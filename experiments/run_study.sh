@@ -3,7 +3,7 @@
 # aggregation into reports/studies/NAME/.  Rows already done are skipped (the run id is the
 # scene identity), an interrupted row resumes from its checkpoint, a failed row is reported.
 #
-#   experiments/run_study.sh [-j N] NAME [NAME ...]      NAME: friction, restitution, psd_width
+#   experiments/run_study.sh [-j N] NAME [NAME ...]      NAME: friction, restitution, psd_width, stiffness
 #
 # -j: parallel yade-batch jobs (default 1: the cores are shared; use -j2 on an idle machine).
 # Beds go to results/studies/runs/ (shared by all studies: a point common to two studies is
