@@ -1,7 +1,7 @@
 """One deposition per row of a yade-batch table.
 
     mkdir -p results/batch-logs
-    yade-batch -j2 --job-threads 1 --log 'results/batch-logs/$.@.log' experiments/tables/friction_restitution.table experiments/batch.py
+    yade-batch -j2 --job-threads 1 --log 'results/batch-logs/@.log' experiments/tables/friction_restitution.table experiments/batch.py
 
 Columns (values are Python expressions, strings quoted; '=' repeats the value above):
   scene   scene TOML file (default experiments/scenes/reference.toml)
