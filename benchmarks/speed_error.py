@@ -80,6 +80,7 @@ def points():
         "dt0.2": ("dt", "dt 0.2 T_R", rayleigh_fixed(0.2), 1),
         "dt0.4": ("dt", "dt 0.4 T_R", rayleigh_fixed(0.4), 1),
         "E0.1": ("E", "E x 0.1 (170 kPa)", {"materials.PA12_soft.youngs_modulus": 0.1 * E}, 1),
+        "E0.3": ("E", "E x 0.3 (510 kPa)", {"materials.PA12_soft.youngs_modulus": 0.3 * E}, 1),
         "E0.01": ("E", "E x 0.01 (17 kPa)", {"materials.PA12_soft.youngs_modulus": 0.01 * E}, 1),
         "ke1e-3": ("KE", "KE* < 1e-3", {"stopping.ke_threshold": 1e-3}, 1),
         "ke1e-5": ("KE", "KE* < 1e-5", {"stopping.ke_threshold": 1e-5}, 1),
@@ -101,10 +102,10 @@ VERLET = {"verlet0.5": 0.5, "verlet0.05": 0.05}
 
 # the order runs are started in: everything once (seed 1), then the second seed
 ORDER = [REF_NAME, "default", "E0.1", "E0.01", "dt0.4", "dt0.2", "ke1e-3", "follow", "visc", "group72",
-         "ke1e-5", "dt0.05", "threads2", "verlet0.5"]
+         "ke1e-5", "dt0.05", "threads2", "verlet0.5", "E0.3"]
 # the second seed, for lack of time on a shared machine: the reference (its spread is the floor),
 # the default, LAMMPS and the cheap points and candidates of the fast setting
-ORDER_SEED2 = [REF_NAME, "default", "E0.1", "E0.01", "dt0.4", "dt0.2", "ke1e-3", "follow", "visc", "group72"]
+ORDER_SEED2 = [REF_NAME, "default", "E0.3", "E0.1", "E0.01", "dt0.4", "dt0.2", "ke1e-3", "follow", "visc", "group72"]
 
 
 def bench_scene(seed):
@@ -236,7 +237,10 @@ def jobs(seeds=SEEDS):
     if os.path.exists(REFERENCE_FAST):
         full.append(("yade", "full_fast", 1, load_scene(REFERENCE_FAST), "full size: reference_fast.toml", 1))
     full.append(("lammps", "full_lammps", 1, load_scene(REFERENCE), "full size: reference.toml, LAMMPS", 1))
-    return out[: len(ORDER) + 1] + full + out[len(ORDER) + 1:]
+    # LAMMPS full size after the first seed; YADE full size once seed 2 has its reference,
+    # default, LAMMPS and E0.3 (reference_fast.toml is chosen from the first seed's results)
+    k = len(ORDER) + 1
+    return out[:k] + full[-1:] + out[k:k + 4] + full[:-1] + out[k + 4:]
 
 
 def collect(out=CACHE, seeds=SEEDS):
@@ -405,6 +409,76 @@ def key_figures(rows):
     return out
 
 
+def write_index(out=CACHE, report=REPORT, seeds=SEEDS):
+    """reports/speed_error/index.md: set-up, table, figures, key figures, scaling, conclusions."""
+    res = make_report(out, report, seeds)
+    if not res:
+        return None
+    floor, rows, table = res
+    kf = key_figures(rows)
+    recs = collect(out, seeds)
+    loads = [r[k] for r in recs for k in ("host_load_start", "host_load_end") if k in r]
+    missing = []
+    for engine, name, s_, scene, label, threads in jobs(seeds):
+        if not os.path.exists(cache_path(engine, scene, out, name)):
+            missing.append(f"{name} seed {s_}")
+    by = {r["name"]: r for r in rows}
+    L = ["# Speed against error of the deposition (issue 8)", "",
+         "Made by `benchmarks/speed_error.py` (sweep, LAMMPS side by side, this page) and `benchmarks/scaling.py` "
+         "(scaling table); the numbers below are copied from `table.md`, `runs.csv`, `summary.json`, `scaling.md` "
+         "written by those scripts.", "",
+         "## Set-up", "",
+         "* **Bench scene**: `experiments/scenes/reference.toml` cut sideways to a 300 x 300 um periodic box with the "
+         "same particles per floor area: 576 particles in 4 groups of 144 every 12 ms (the reference: 1600 in 8 x 200), "
+         "PSD, PA12_soft (E = 1.7 MPa), e = 0.8, mu = 0.5, Hertz-Mindlin, dt = 0.1 T_R, KE* < 1e-4.  Its insertion "
+         "volume is 960-1460 um instead of 850-1350 um, because `deposition.check_scene_runnable` rejects 850 um "
+         "(it estimates the bed at phi = 0.5; this rejects `reference.toml` itself -- reported to the lead).",
+         "* **Converged reference**: the bench scene with dt = 0.05 T_R and KE* < 1e-5 (E is not stiffened: "
+         "E = 1.7 GPa needs 30x more steps, out of reach today), seeds " +
+         ", ".join(map(str, by.get(REF_NAME, {}).get("seeds", []))) + ". "
+         "Errors are (mean over a point's seeds) - (mean over the reference's seeds); the *floor* is the sample "
+         "s.d. of the reference seeds: " + ", ".join(f"{k} {fmt(v, '.3g')}" for k, v in floor.items()) + ".",
+         "* Observables (`analysis.measure`): bulk packing fraction phi (window 3 mean diameters from floor and "
+         "surface), mean coordination number Z (geometric contacts, gap 0), bed height (height map), and the RMS "
+         "distance of g(r) from the reference seeds' mean g(r) over r/d_mean in [0.5, 3].",
+         "* Budget: |dphi| <= 0.005 and |dZ| <= 0.1.",
+         f"* Machine: 2 cores shared with other engineers' runs; load average seen at the start/end of the runs "
+         f"{min(loads):.1f}-{max(loads):.1f} (2 = both cores busy).  Wall times are therefore inflated and noisy "
+         "(the same default setting ran at 1.0e6 particle-steps/s here and ~2e6 on a free core); YADE and LAMMPS "
+         "ran one after the other under the same kind of load.  The right-hand panels use particle-steps, a "
+         "load-free cost (within one engine and law), and `runs.csv` has the CPU time of the later runs." if loads else "",
+         "", "## Results (bench scene)", "", table, "",
+         "Figures: " + ", ".join(f"[{t}](pareto_{sh}.png)" for _, t, sh in OBS), "",
+         "![phi](pareto_phi.png)", "", "![Z](pareto_Z.png)", "", "![h](pareto_h.png)", "", "![g](pareto_g.png)", "",
+         "## Key figures", ""]
+    f = kf.get("fastest_in_budget")
+    if f:
+        L.append(f"* Fastest single-knob setting inside the budget: **{f['name']}** ({f['label']}), "
+                 f"{f['wall_time_s']:.1f} s wall, {f['particle_steps'] / 1e6:.0f} M particle-steps, dphi "
+                 f"{f['err_packing_fraction']:+.4f}, dZ {f['err_coordination_number']:+.3f}.")
+    for k, text in (("fastest_over_lammps_wall", "its wall time / LAMMPS' (bench scene, same run)"),
+                    ("default_over_lammps_wall", "YADE default / LAMMPS wall time to a settled bed (bench scene)"),
+                    ("lammps_over_default_particle_steps_per_s", "LAMMPS / YADE particle-steps per second (bench, default)"),
+                    ("full_fast_over_lammps_wall", "YADE `reference_fast.toml` / LAMMPS `reference.toml`, wall time (full size)")):
+        if k in kf:
+            L.append(f"* {text}: **{kf[k]:.2f}**")
+    for n in ("full_fast", "full_lammps"):
+        if n in by and "wall_time_s" in by[n]:
+            r = by[n]
+            L.append(f"* {r['label']}: {r['wall_time_s']:.1f} s wall, {r['steps']:.0f} steps, "
+                     f"{r['particle_steps_per_s']:.3g} particle-steps/s, phi {r['packing_fraction']:.4f}, "
+                     f"Z {r['coordination_number']:.3f}, bed height {r['bed_height'] * 1e6:.0f} um")
+    L += ["", "## Scaling (cost per particle-step against N)", ""]
+    sc = os.path.join(report, "scaling.md")
+    L.append(open(sc).read() if os.path.exists(sc) else "(not run)")
+    L += ["", "## Not run", "", ", ".join(missing) if missing else "(everything in the job list ran)", ""]
+    cc = os.path.join(report, "conclusions.md")
+    if os.path.exists(cc):
+        L += [open(cc).read()]
+    atomic_write(os.path.join(report, "index.md"), "\n".join(L) + "\n")
+    return kf
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--run-one", nargs=4, metavar=("ENGINE", "SCENE", "JSON", "LABEL"), help=argparse.SUPPRESS)
@@ -422,17 +496,20 @@ def main():
         if a.until:
             hh, mm = map(int, a.until.split(":"))
             stop = _dt.datetime.now().replace(hour=hh, minute=mm, second=0)
-        for engine, name, s, scene, label, threads in jobs(a.seeds):
-            if a.only and name not in a.only:
-                continue
-            if stop and _dt.datetime.now() > stop and not os.path.exists(cache_path(engine, scene, a.out, name)):
-                print(f"--until {a.until}: not starting {engine} {name} seed {s}", flush=True)
-                continue
+        # the job list is re-read after every run, so reference_fast.toml may change meanwhile
+        while True:
+            todo = [j for j in jobs(a.seeds) if (not a.only or j[1] in a.only)
+                    and not os.path.exists(cache_path(j[0], j[3], a.out, j[1]))]
+            if not todo:
+                break
+            engine, name, s, scene, label, threads = todo[0]
+            if stop and _dt.datetime.now() > stop:
+                for j in todo:
+                    print(f"--until {a.until}: not starting {j[0]} {j[1]} seed {j[2]}", flush=True)
+                break
             launch(engine, scene, label, a.out, threads, log=lambda m: print(m, flush=True), name=name)
-    res = make_report(a.out, seeds=a.seeds)
-    if res:
-        print(res[2])
-        print(json.dumps(key_figures(res[1]), indent=1, default=str))
+    kf = write_index(a.out, seeds=a.seeds)
+    print(json.dumps(kf, indent=1, default=str))
 
 
 if __name__ == "__main__":
