@@ -44,7 +44,7 @@ PY = "/usr/bin/python3"
 OUT = os.path.join(ROOT, "results", "bench", "scaling")
 REPORT = os.path.join(ROOT, "reports", "speed_error")
 TILES = [(2, 1), (3, 2), (4, 4), (7, 7)]
-PARTICLE_STEPS = 5.0e6  # per timed run: steps = max(200, PARTICLE_STEPS / N)
+PARTICLE_STEPS = 3.0e6  # per timed run: steps = max(200, PARTICLE_STEPS / N)
 WARMUP = 50
 
 

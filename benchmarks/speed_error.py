@@ -84,8 +84,12 @@ def points():
         "E0.01": ("E", "E x 0.01 (17 kPa)", {"materials.PA12_soft.youngs_modulus": 0.01 * E}, 1),
         "ke1e-3": ("KE", "KE* < 1e-3", {"stopping.ke_threshold": 1e-3}, 1),
         "ke1e-5": ("KE", "KE* < 1e-5", {"stopping.ke_threshold": 1e-5}, 1),
-        "follow": ("insertion", "follow surface, interval auto", {"insertion.follow_surface": True,
-                                                                  "insertion.interval": "auto"}, 1),
+        # surface_gap 0 with interval auto was stopped after 2.5 CPU-min (2.6x the default's whole run):
+        # the group just landed *is* the surface, so it never 'leaves' a volume whose bottom is the
+        # surface, and the next group waits until the last one is at rest (1e-3 sqrt(g r)); a gap of
+        # two mean diameters lets a group count as gone as soon as it has landed
+        "follow": ("insertion", "follow surface (gap 100 um), interval auto",
+                   {"insertion.follow_surface": True, "insertion.interval": "auto", "insertion.surface_gap": 100e-6}, 1),
         "visc": ("law", "viscoelastic (dt t_c/50)", {"contact.law": "viscoelastic", "time_step.rule": "contact_time",
                                                     "time_step.fraction": 0.02}, 1),
         "threads2": ("threads", "2 threads", {"checks.threads": 2}, 2),
@@ -102,7 +106,7 @@ VERLET = {"verlet0.5": 0.5, "verlet0.05": 0.05}
 
 # the order runs are started in: everything once (seed 1), then the second seed
 ORDER = [REF_NAME, "default", "E0.1", "E0.01", "dt0.4", "dt0.2", "ke1e-3", "follow", "visc", "group72",
-         "ke1e-5", "dt0.05", "threads2", "verlet0.5", "E0.3"]
+         "ke1e-5", "dt0.05", "threads2", "E0.3"]
 # the second seed, for lack of time on a shared machine: the reference (its spread is the floor),
 # the default, LAMMPS and the cheap points and candidates of the fast setting
 ORDER_SEED2 = [REF_NAME, "default", "E0.3", "E0.1", "E0.01", "dt0.4", "dt0.2", "ke1e-3", "follow", "visc", "group72"]
@@ -110,6 +114,11 @@ ORDER_SEED2 = [REF_NAME, "default", "E0.3", "E0.1", "E0.01", "dt0.4", "dt0.2", "
 
 def bench_scene(seed):
     return load_scene(REFERENCE).with_overrides({**BENCH, "seed": seed})
+
+
+def fast_scene(seed):
+    """reference_fast.toml cut to the bench scene's box and particle count (BENCH)."""
+    return load_scene(REFERENCE_FAST).with_overrides({**BENCH, "seed": seed})
 
 
 def point_scene(name, seed):
@@ -235,12 +244,19 @@ def jobs(seeds=SEEDS):
     # full size: YADE on reference_fast.toml, LAMMPS on reference.toml, seed 1
     full = []
     if os.path.exists(REFERENCE_FAST):
+        # the chosen settings together, on the bench scene (their combined error) and at full size
+        for s in seeds:
+            full.append(("yade", "fast", s, fast_scene(s), "reference_fast settings on the bench scene", 1))
         full.append(("yade", "full_fast", 1, load_scene(REFERENCE_FAST), "full size: reference_fast.toml", 1))
     full.append(("lammps", "full_lammps", 1, load_scene(REFERENCE), "full size: reference.toml, LAMMPS", 1))
     # LAMMPS full size after the first seed; YADE full size once seed 2 has its reference,
     # default, LAMMPS and E0.3 (reference_fast.toml is chosen from the first seed's results)
     k = len(ORDER) + 1
-    return out[:k] + full[-1:] + out[k:k + 4] + full[:-1] + out[k + 4:]
+    tail = [("yade", "verlet0.5", seeds[0], point_scene("verlet0.5", seeds[0]), points()["verlet0.5"][1], 1)]
+    fast = [j for j in full if j[1] == "fast"]
+    full_fast = [j for j in full if j[1] == "full_fast"]
+    return (out[:k] + full[-1:] + fast[:1] + full_fast + out[k:k + 3] + fast[1:] + out[k + 3:k + 4] + out[k + 4:]
+            + tail)
 
 
 def collect(out=CACHE, seeds=SEEDS):
@@ -249,7 +265,8 @@ def collect(out=CACHE, seeds=SEEDS):
         path = cache_path(engine, scene, out, name)
         if os.path.exists(path):
             r = json.load(open(path))
-            r.update(name=name, seed=s, knob=points().get(name, ("lammps" if engine == "lammps" else "full",))[0])
+            r.update(name=name, seed=s, knob=points().get(name, ("lammps" if engine == "lammps" else
+                                                               "combined" if name == "fast" else "full",))[0])
             recs.append(r)
     return recs
 
@@ -280,7 +297,7 @@ def summarise(recs):
         vals = [r[key] for r in ref]
         floor[key] = float(np.std(vals, ddof=1)) if len(vals) > 1 else float("nan")
     rows = []
-    names = [REF_NAME] + [n for n in ORDER if n != REF_NAME] + ["lammps", "full_fast", "full_lammps"]
+    names = [REF_NAME] + [n for n in ORDER if n != REF_NAME] + ["lammps", "fast", "full_fast", "full_lammps"]
     for name in names:
         rs = [r for r in recs if r["name"] == name]
         if not rs:
@@ -396,16 +413,21 @@ def key_figures(rows):
     by = {r["name"]: r for r in rows}
     cand = [r for r in rows if r.get("within_budget") and r["engine"] == "yade" and r["name"] != REF_NAME
             and "wall_time_s" in r]
-    out = {"fastest_in_budget": min(cand, key=lambda r: r["wall_time_s"]) if cand else None}
+    out = {"fastest_in_budget": min(cand, key=lambda r: r["wall_time_s"]) if cand else None,
+           "cheapest_in_budget_particle_steps": min(cand, key=lambda r: r["particle_steps"]) if cand else None}
     lmp, dflt = by.get("lammps"), by.get("default")
     if lmp and dflt and "wall_time_s" in lmp and "wall_time_s" in dflt:
         out["default_over_lammps_wall"] = dflt["wall_time_s"] / lmp["wall_time_s"]
         out["lammps_over_default_particle_steps_per_s"] = lmp["particle_steps_per_s"] / dflt["particle_steps_per_s"]
         if out["fastest_in_budget"]:
             out["fastest_over_lammps_wall"] = out["fastest_in_budget"]["wall_time_s"] / lmp["wall_time_s"]
+        if math.isfinite(lmp.get("cpu_time_s", float("nan"))) and math.isfinite(dflt.get("cpu_time_s", float("nan"))):
+            out["default_over_lammps_cpu"] = dflt["cpu_time_s"] / lmp["cpu_time_s"]
     ff, fl = by.get("full_fast"), by.get("full_lammps")
     if ff and fl and "wall_time_s" in ff and "wall_time_s" in fl:
         out["full_fast_over_lammps_wall"] = ff["wall_time_s"] / fl["wall_time_s"]
+        if math.isfinite(ff.get("cpu_time_s", float("nan"))) and math.isfinite(fl.get("cpu_time_s", float("nan"))):
+            out["full_fast_over_lammps_cpu"] = ff["cpu_time_s"] / fl["cpu_time_s"]
     return out
 
 
@@ -451,14 +473,18 @@ def write_index(out=CACHE, report=REPORT, seeds=SEEDS):
          "Figures: " + ", ".join(f"[{t}](pareto_{sh}.png)" for _, t, sh in OBS), "",
          "![phi](pareto_phi.png)", "", "![Z](pareto_Z.png)", "", "![h](pareto_h.png)", "", "![g](pareto_g.png)", "",
          "## Key figures", ""]
-    f = kf.get("fastest_in_budget")
-    if f:
-        L.append(f"* Fastest single-knob setting inside the budget: **{f['name']}** ({f['label']}), "
-                 f"{f['wall_time_s']:.1f} s wall, {f['particle_steps'] / 1e6:.0f} M particle-steps, dphi "
-                 f"{f['err_packing_fraction']:+.4f}, dZ {f['err_coordination_number']:+.3f}.")
+    for key, what in (("fastest_in_budget", "Fastest (wall time) setting inside the budget"),
+                      ("cheapest_in_budget_particle_steps", "Cheapest (particle-steps, load-free) setting inside the budget")):
+        f = kf.get(key)
+        if f:
+            L.append(f"* {what}: **{f['name']}** ({f['label']}, seeds {','.join(map(str, f['seeds']))}), "
+                     f"{f['wall_time_s']:.1f} s wall, {f['particle_steps'] / 1e6:.0f} M particle-steps, dphi "
+                     f"{f['err_packing_fraction']:+.4f}, dZ {f['err_coordination_number']:+.3f}.")
     for k, text in (("fastest_over_lammps_wall", "its wall time / LAMMPS' (bench scene, same run)"),
                     ("default_over_lammps_wall", "YADE default / LAMMPS wall time to a settled bed (bench scene)"),
                     ("lammps_over_default_particle_steps_per_s", "LAMMPS / YADE particle-steps per second (bench, default)"),
+                    ("default_over_lammps_cpu", "YADE default / LAMMPS CPU time (bench scene, runs with CPU time)"),
+                    ("full_fast_over_lammps_cpu", "YADE `reference_fast.toml` / LAMMPS `reference.toml`, CPU time (full size)"),
                     ("full_fast_over_lammps_wall", "YADE `reference_fast.toml` / LAMMPS `reference.toml`, wall time (full size)")):
         if k in kf:
             L.append(f"* {text}: **{kf[k]:.2f}**")
