@@ -248,14 +248,16 @@ def jobs(seeds=SEEDS):
         for s in seeds:
             full.append(("yade", "fast", s, fast_scene(s), "reference_fast settings on the bench scene", 1))
         full.append(("yade", "full_fast", 1, load_scene(REFERENCE_FAST), "full size: reference_fast.toml", 1))
+        full.append(("lammps", "full_lammps_fast", 1, load_scene(REFERENCE_FAST), "full size: reference_fast.toml, LAMMPS", 1))
     full.append(("lammps", "full_lammps", 1, load_scene(REFERENCE), "full size: reference.toml, LAMMPS", 1))
     # LAMMPS full size after the first seed; YADE full size once seed 2 has its reference,
     # default, LAMMPS and E0.3 (reference_fast.toml is chosen from the first seed's results)
     k = len(ORDER) + 1
     tail = [("yade", "verlet0.5", seeds[0], point_scene("verlet0.5", seeds[0]), points()["verlet0.5"][1], 1)]
     fast = [j for j in full if j[1] == "fast"]
-    full_fast = [j for j in full if j[1] == "full_fast"]
-    return (out[:k] + full[-1:] + fast[:1] + full_fast + out[k:k + 3] + fast[1:] + out[k + 3:k + 4] + out[k + 4:]
+    full_fast = [j for j in full if j[1] in ("full_fast", "full_lammps_fast")]
+    full_lammps = [j for j in full if j[1] == "full_lammps"]
+    return (out[:k] + full_lammps + fast[:1] + full_fast + out[k:k + 3] + fast[1:] + out[k + 3:k + 4] + out[k + 4:]
             + tail)
 
 
@@ -297,7 +299,7 @@ def summarise(recs):
         vals = [r[key] for r in ref]
         floor[key] = float(np.std(vals, ddof=1)) if len(vals) > 1 else float("nan")
     rows = []
-    names = [REF_NAME] + [n for n in ORDER if n != REF_NAME] + ["lammps", "fast", "full_fast", "full_lammps"]
+    names = [REF_NAME] + [n for n in ORDER if n != REF_NAME] + ["lammps", "fast", "full_fast", "full_lammps", "full_lammps_fast"]
     for name in names:
         rs = [r for r in recs if r["name"] == name]
         if not rs:
@@ -428,6 +430,10 @@ def key_figures(rows):
         out["full_fast_over_lammps_wall"] = ff["wall_time_s"] / fl["wall_time_s"]
         if math.isfinite(ff.get("cpu_time_s", float("nan"))) and math.isfinite(fl.get("cpu_time_s", float("nan"))):
             out["full_fast_over_lammps_cpu"] = ff["cpu_time_s"] / fl["cpu_time_s"]
+    flf = by.get("full_lammps_fast")
+    if ff and flf and "wall_time_s" in ff and "wall_time_s" in flf:
+        out["full_fast_over_lammps_fast_wall"] = ff["wall_time_s"] / flf["wall_time_s"]
+        out["full_fast_over_lammps_fast_cpu"] = ff["cpu_time_s"] / flf["cpu_time_s"]
     return out
 
 
@@ -485,10 +491,12 @@ def write_index(out=CACHE, report=REPORT, seeds=SEEDS):
                     ("lammps_over_default_particle_steps_per_s", "LAMMPS / YADE particle-steps per second (bench, default)"),
                     ("default_over_lammps_cpu", "YADE default / LAMMPS CPU time (bench scene, runs with CPU time)"),
                     ("full_fast_over_lammps_cpu", "YADE `reference_fast.toml` / LAMMPS `reference.toml`, CPU time (full size)"),
+                    ("full_fast_over_lammps_fast_wall", "YADE / LAMMPS, both on `reference_fast.toml`, wall time (full size)"),
+                    ("full_fast_over_lammps_fast_cpu", "YADE / LAMMPS, both on `reference_fast.toml`, CPU time (full size)"),
                     ("full_fast_over_lammps_wall", "YADE `reference_fast.toml` / LAMMPS `reference.toml`, wall time (full size)")):
         if k in kf:
             L.append(f"* {text}: **{kf[k]:.2f}**")
-    for n in ("full_fast", "full_lammps"):
+    for n in ("full_fast", "full_lammps", "full_lammps_fast"):
         if n in by and "wall_time_s" in by[n]:
             r = by[n]
             L.append(f"* {r['label']}: {r['wall_time_s']:.1f} s wall, {r['steps']:.0f} steps, "
