@@ -44,7 +44,7 @@ PY = "/usr/bin/python3"
 OUT = os.path.join(ROOT, "results", "bench", "scaling")
 REPORT = os.path.join(ROOT, "reports", "speed_error")
 TILES = [(2, 1), (3, 2), (4, 4), (7, 7)]
-PARTICLE_STEPS = 3.0e6  # per timed run: steps = max(200, PARTICLE_STEPS / N)
+PARTICLE_STEPS = 1.0e7  # per timed run: steps = max(200, PARTICLE_STEPS / N)
 WARMUP = 50
 
 
@@ -71,7 +71,8 @@ def tiled(bed_path, kx, ky):
     pos, rad = np.concatenate(pos), np.concatenate(rad)
     names = [bed.material_names[k] for k in np.tile(bed.material_ids, kx * ky)]
     scene = scene.with_overrides({"box.length_x": kx * Lx, "box.length_y": ky * Ly,
-                                  "insertion.target_value": len(rad), "name": f"scaling_{kx}x{ky}"})
+                                  "insertion.target_value": len(rad), "insertion.group_size": len(rad),
+                                  "name": f"scaling_{kx}x{ky}"})
     return scene, pos, rad, names
 
 

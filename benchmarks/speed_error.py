@@ -299,7 +299,7 @@ def summarise(recs):
         vals = [r[key] for r in ref]
         floor[key] = float(np.std(vals, ddof=1)) if len(vals) > 1 else float("nan")
     rows = []
-    names = [REF_NAME] + [n for n in ORDER if n != REF_NAME] + ["lammps", "fast", "full_fast", "full_lammps", "full_lammps_fast"]
+    names = [REF_NAME] + [n for n in ORDER if n != REF_NAME] + ["verlet0.5", "lammps", "fast", "full_fast", "full_lammps", "full_lammps_fast"]
     for name in names:
         rs = [r for r in recs if r["name"] == name]
         if not rs:
@@ -465,7 +465,7 @@ def write_index(out=CACHE, report=REPORT, seeds=SEEDS):
          "E = 1.7 GPa needs 30x more steps, out of reach today), seeds " +
          ", ".join(map(str, by.get(REF_NAME, {}).get("seeds", []))) + ". "
          "Errors are (mean over a point's seeds) - (mean over the reference's seeds); the *floor* is the sample "
-         "s.d. of the reference seeds: " + ", ".join(f"{k} {fmt(v, '.3g')}" for k, v in floor.items()) + ".",
+         "s.d. of the reference seeds: " + ", ".join(f"{k} {fmt(v, '.3g')}" for k, v in floor.items() if k != "g_distance") + ".",
          "* Observables (`analysis.measure`): bulk packing fraction phi (window 3 mean diameters from floor and "
          "surface), mean coordination number Z (geometric contacts, gap 0), bed height (height map), and the RMS "
          "distance of g(r) from the reference seeds' mean g(r) over r/d_mean in [0.5, 3].",
@@ -505,7 +505,10 @@ def write_index(out=CACHE, report=REPORT, seeds=SEEDS):
     L += ["", "## Scaling (cost per particle-step against N)", ""]
     sc = os.path.join(report, "scaling.md")
     L.append(open(sc).read() if os.path.exists(sc) else "(not run)")
-    L += ["", "## Not run", "", ", ".join(missing) if missing else "(everything in the job list ran)", ""]
+    one_seed = [n for n in ORDER if n not in ORDER_SEED2] + ["verlet0.5"]
+    L += ["", "## Not run", "", ", ".join(missing) if missing else "(everything in the job list ran)", "",
+          f"Second seed left out of the job list for lack of time: {', '.join(one_seed)}; the full-size runs "
+          "have one seed.  threads2 (seed 1) was stopped by hand (see below).", ""]
     cc = os.path.join(report, "conclusions.md")
     if os.path.exists(cc):
         L += [open(cc).read()]
