@@ -528,6 +528,10 @@ def scene_from_dict(data: dict) -> Scene:
     )
     if insertion.surface_gap < 0:
         raise ConfigError("insertion.surface_gap", insertion.surface_gap, "must be >= 0")
+    if insertion.follow_surface and insertion.surface_gap <= 0:
+        raise ConfigError("insertion.surface_gap", insertion.surface_gap,
+                          "must be > 0 with insertion.follow_surface = true: a group that has just landed is the "
+                          "surface, so with no gap it never leaves the insertion volume")
     if insertion.velocity > 0:
         raise ConfigError("insertion.velocity", insertion.velocity, "must be <= 0 (downwards, m/s) or 0")
 
