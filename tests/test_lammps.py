@@ -203,7 +203,7 @@ BAD = [
     ({"powder.components.0.size_distribution": {"kind": "normal", "mean": 50e-6, "std": 7.5e-6,
                                                  "d_min": 35e-6, "d_max": 65e-6}},
      "powder.components[0].size_distribution.kind"),
-    ({"insertion.follow_surface": True}, "insertion.follow_surface"),
+    ({"insertion.follow_surface": True, "insertion.surface_gap": 100e-6}, "insertion.follow_surface"),
     ({"contact.law": "viscoelastic", "time_step.rule": "contact_time", "time_step.fraction": 0.02}, "contact.law"),
     ({"materials.PA12_soft.restitution": 0.2}, "materials.PA12_soft.restitution"),
     ({"stopping.max_time": 0.05}, "stopping.max_time"),
