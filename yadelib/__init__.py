@@ -1,8 +1,10 @@
 """yadelib: powder-bed scenes for YADE (and LAMMPS), built the way an SLS machine lays them down.
 
-Engine-free parts import without YADE: ``config`` (the scene), ``psd`` (size distributions),
-``bed`` (the bed data type), ``contact`` (contact-law parameters), ``levelling``.
-The YADE parts (``engine``, ``deposition``) import YADE when they are imported.
+Engine-free parts import without YADE: ``config`` (the scene), ``materials``, ``psd`` (size
+distributions), ``bed`` (the bed data type), ``contact`` (contact-law parameters, time step),
+``insertion``, ``levelling``, ``lammps`` (the LAMMPS reference setup), ``synthetic``.
+The YADE parts (``engine``, ``deposition``, ``layers`` runs, ``batchrun``) import YADE when a
+run starts.
 """
 from .config import ConfigError, Scene, load_scene, save_scene  # noqa: F401
 from .bed import Bed  # noqa: F401
