@@ -45,6 +45,7 @@ import numpy as np  # noqa: E402
 
 from yadelib.batchrun import row_folder  # noqa: E402
 from yadelib.config import ConfigError, load_scene  # noqa: E402
+from yadelib.deposition import git_commit  # noqa: E402
 from yadelib.fileio import atomic_write  # noqa: E402
 
 YADE_PY = "/usr/lib/x86_64-linux-gnu/yade-double/py"
@@ -357,14 +358,6 @@ def _html_table(head, body):
     return "<table>" + "\n".join(rows) + "</table>"
 
 
-def _git_commit():
-    try:
-        return subprocess.run(["git", "-C", ROOT, "rev-parse", "--short=12", "HEAD"], capture_output=True,
-                              text=True, timeout=10).stdout.strip() or "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-
-
 def write_report(report_dir, table_path, rows, points, xs, title=None, command=None):
     """Write index.html, study.png, points.csv, rows.csv and study.json into ``report_dir``;
     returns the path of index.html."""
@@ -394,7 +387,7 @@ def write_report(report_dir, table_path, rows, points, xs, title=None, command=N
     with open(table_path) as fh:
         table_text = fh.read()
     data = {"title": title, "table": os.path.relpath(os.path.abspath(table_path), ROOT), "x": xs, "points": points,
-            "min_seeds": MIN_SEEDS, "command": command, "git_commit": _git_commit(),
+            "min_seeds": MIN_SEEDS, "command": command, "git_commit": git_commit(),
             "rows": [{"description": r.description, "state": r.state, "x": list(r.x), "seed": r.seed,
                       "folder": os.path.relpath(r.folder, ROOT) if r.folder else "", "error": r.error,
                       "numbers": {q: r.numbers[q] for q in TABULATED if q in r.numbers},
@@ -415,7 +408,7 @@ def write_report(report_dir, table_path, rows, points, xs, title=None, command=N
     stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     n_ok = sum(r.ok for r in rows)
     body = [f"<h1>{html.escape(title)}</h1>",
-            f"<p>Written {stamp} by <code>experiments/study.py</code> (commit <code>{_git_commit()}</code>) from "
+            f"<p>Written {stamp} by <code>experiments/study.py</code> (commit <code>{git_commit()}</code>) from "
             f"<code>{html.escape(data['table'])}</code>: {len(rows)} rows, {n_ok} finished, {len(bad)} not "
             f"(listed below), {len(points)} points. Varied: {html.escape(', '.join(x_label(x) for x in xs))}. "
             f"Each point is the mean \u00b1 sample standard deviation (ddof = 1) over the seeds that finished; "

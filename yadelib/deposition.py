@@ -122,7 +122,6 @@ class Deposition:
         if self.preexisting:
             _, vel, _, radii, mass = self.ys.sphere_arrays()
             self.preexisting_energy = 0.5 * float(np.sum(mass * np.sum(vel ** 2, 1)))
-        self.body_of = {}  # particle index -> body id
         self.z0 = {}  # body id -> z at insertion
         self.last_group = []
         self.next_insert_time = engine.O.time
@@ -166,11 +165,12 @@ class Deposition:
                 return float(tops[k])
         return 0.0
 
-    def insertion_bottom(self) -> float:
+    def insertion_bottom(self, surface=None) -> float:
+        """Bottom of the insertion volume [m]; ``surface`` (if already measured) saves a look."""
         ins = self.scene.insertion
         if not ins.follow_surface:
             return ins.z_bottom
-        zb = max(self.surface_height() + ins.surface_gap, 0.0)
+        zb = max((self.surface_height() if surface is None else surface) + ins.surface_gap, 0.0)
         if zb + (ins.z_top - ins.z_bottom) > self.scene.box.height:
             raise UnstableRun(f"the insertion volume following the surface ({zb:.4g} m + thickness) "
                               f"reaches above box.height = {self.scene.box.height} m")
@@ -179,8 +179,8 @@ class Deposition:
     def insert_group(self):
         ins, box = self.scene.insertion, self.scene.box
         take = self.queue[: ins.group_size]
-        zb = self.insertion_bottom()
         surface = self.surface_height()
+        zb = self.insertion_bottom(surface)
         if surface > zb:
             raise UnstableRun(f"the bed surface ({surface:.4g} m) has reached the insertion volume (bottom {zb:.4g} m) "
                               f"with {len(self.queue)} particles still to insert: raise insertion.z_bottom or "
@@ -205,7 +205,6 @@ class Deposition:
                                   velocity=ins.velocity, particle_ids=[self.first_particle_id + k for k in chosen],
                                   layer=self.layer)
         for k, bid, p in zip(chosen, ids, positions):
-            self.body_of[k] = bid
             self.z0[bid] = float(p[2])
             self.mass_of[bid] = self.engine.O.bodies[bid].state.mass
         deferred_ids = [take[k] for k in deferred]
@@ -403,7 +402,7 @@ class Deposition:
         O.save(tmp)
         state = {
             "scene": self.scene.to_dict(), "ys": self.ys.state(), "queue": self.queue,
-            "body_of": {str(k): v for k, v in self.body_of.items()}, "z0": {str(k): v for k, v in self.z0.items()},
+            "z0": {str(k): v for k, v in self.z0.items()},
             "mass_of": {str(k): v for k, v in self.mass_of.items()}, "last_group": self.last_group,
             "next_insert_time": self.next_insert_time, "t0": self.t0, "history": self.history,
             "quiet_checks": self.quiet_checks, "wall_time": self.wall_time(), "steps0": self.steps0,
@@ -445,7 +444,6 @@ class Deposition:
         self.first_particle_id = state["first_particle_id"]
         self.queue = state["queue"]
         self.ys = ys
-        self.body_of = {int(k): v for k, v in state["body_of"].items()}
         self.z0 = {int(k): v for k, v in state["z0"].items()}
         self.mass_of = {int(k): v for k, v in state["mass_of"].items()}
         self.last_group = state["last_group"]

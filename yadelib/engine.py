@@ -262,11 +262,6 @@ class YadeScene:
         return bed
 
 
-def kinetic_energy() -> float:
-    """Translational + rotational kinetic energy [J] of all bodies (walls are fixed)."""
-    return float(utils.kineticEnergy())
-
-
 def yade_version() -> str:
     try:
         return str(yade.config.version)
