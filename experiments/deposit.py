@@ -30,8 +30,7 @@ def main(argv=None):
     try:
         scene = load_scene(args.scene)
         if args.set:
-            import tomllib
-            scene = scene.with_overrides({k: tomllib.loads(f"v = {v}")["v"] for k, v in (s.split("=", 1) for s in args.set)})
+            scene = scene.with_assignments(args.set)
         from yadelib import deposition
         deposition.check_scene_runnable(scene)
     except ConfigError as exc:

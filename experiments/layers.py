@@ -49,8 +49,7 @@ def main(argv=None):
     try:
         scene = load_scene(args.scene)
         if args.set:
-            import tomllib
-            scene = scene.with_overrides({k: tomllib.loads(f"v = {v}")["v"] for k, v in (s.split("=", 1) for s in args.set)})
+            scene = scene.with_assignments(args.set)
         run = layers.LayeredDeposition(scene, args.out, n_layers=args.layers, layer_thickness=args.layer_thickness,
                                        margin=args.margin, method=args.method, plane_tolerance=args.plane_tolerance,
                                        progress=not args.quiet)

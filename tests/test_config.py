@@ -133,3 +133,15 @@ def test_not_toml_is_refused(tmp_path):
     bad.write_text("name = \n")
     with pytest.raises(ConfigError, match="not valid TOML"):
         load_scene(bad)
+
+
+def test_command_line_assignments_override_and_bad_ones_name_the_field(reference_scene):
+    s = reference_scene.with_assignments(["materials.PA12_soft.friction=0.3", 'contact.law="viscoelastic"',
+                                          'time_step.rule="contact_time"', "time_step.fraction=0.02"])
+    assert s.materials["PA12_soft"].friction == 0.3 and s.contact.law == "viscoelastic"
+    with pytest.raises(ConfigError, match=r"contact\.law.*TOML value"):
+        reference_scene.with_assignments(["contact.law=viscoelastic"])  # unquoted string
+    with pytest.raises(ConfigError, match=r"materials\.PA12_soft\.friction.*>= 0"):
+        reference_scene.with_assignments(["materials.PA12_soft.friction=-1"])
+    with pytest.raises(ConfigError, match="dotted.path=VALUE"):
+        reference_scene.with_assignments(["friction"])

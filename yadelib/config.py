@@ -256,6 +256,19 @@ class Scene:
         text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()[:12]
 
+    def with_assignments(self, assignments) -> "Scene":
+        """``with_overrides`` from command-line strings ``"dotted.path=VALUE"`` (VALUE as TOML)."""
+        overrides = {}
+        for text in assignments:
+            path, sep, value = text.partition("=")
+            if not sep:
+                raise ConfigError(text, text, "an override must read dotted.path=VALUE")
+            try:
+                overrides[path.strip()] = tomllib.loads(f"v = {value.strip()}")["v"]
+            except tomllib.TOMLDecodeError:
+                raise ConfigError(path.strip(), value, "must be a TOML value (quote strings)") from None
+        return self.with_overrides(overrides)
+
     def with_overrides(self, overrides: dict) -> "Scene":
         """A new validated scene with dotted-path overrides, e.g.
         ``{"materials.PA12_soft.friction": 0.3, "insertion.group_size": 100}``."""
