@@ -137,6 +137,27 @@ def test_provenance_records_the_run(settled):
     assert bed.scene["name"] == "small"
 
 
+def test_sphere_arrays_read_each_body_s_state():
+    """The arrays every check reads (positions, velocities, spins, radii, masses) are those of
+    the bodies, row by row in sphere_ids order."""
+    from yadelib import engine
+
+    scene = load_scene(SMALL)
+    ys = engine.YadeScene(scene)
+    mat = scene.powder.components[0].material
+    pos = [(1.0e-4, 1.1e-4, 2.0e-4), (5.0e-5, 2.0e-4, 3.5e-4), (2.0e-4, 4.0e-5, 1.5e-4)]
+    radii = [2.0e-5, 3.0e-5, 2.5e-5]
+    ids = ys.add_spheres(pos, radii, [mat] * 3, velocity=-0.1)
+    engine.O.bodies[ids[1]].state.vel = (0.1, 0.2, -0.3)
+    engine.O.bodies[ids[2]].state.angVel = (4.0, -5.0, 6.0)
+    p, v, w, r, m = ys.sphere_arrays()
+    assert np.array_equal(p, np.array(pos)) and np.array_equal(r, np.array(radii))
+    assert np.array_equal(v, [[0, 0, -0.1], [0.1, 0.2, -0.3], [0, 0, -0.1]])
+    assert np.array_equal(w, [[0, 0, 0], [0, 0, 0], [4.0, -5.0, 6.0]])
+    rho = scene.materials[mat].density
+    assert np.allclose(m, 4.0 / 3.0 * np.pi * np.array(radii) ** 3 * rho, rtol=1e-12)
+
+
 def test_walled_box_keeps_every_particle_inside(tmp_path):
     from yadelib.deposition import deposit
 
