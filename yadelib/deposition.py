@@ -100,13 +100,8 @@ class Deposition:
                  checkpoint_every=None, log=None):
         from . import engine  # imports YADE
 
-        self.engine = engine
-        self.scene = scene
         check_scene_runnable(scene)
-        self.out_dir = out_dir
-        self.progress = progress
-        self.log = log or (lambda msg: print(msg, flush=True))
-        self.checkpoint_every = checkpoint_every
+        self._start(engine, scene, out_dir, progress, log, checkpoint_every)
         self.layer = layer
         self.rng = np.random.default_rng(scene.seed + 7919 * layer)
         n = target_particle_count(scene)
@@ -128,17 +123,32 @@ class Deposition:
         self.t0 = engine.O.time
         self.history = {"time": [], "ke_star": [], "n_inserted": []}
         self.quiet_checks = 0
-        self.wall_start = time.time()
-        self.wall_before = 0.0
         self.steps0 = engine.O.iter
+        self.r_max = float(self.radii.max())
+        self.mass_of = {}
+        self.deferred_total = 0
+        self.gravity_work0 = -float(dict(engine.O.energy.items()).get("gravWork", 0.0)) if scene.checks.track_energy else 0.0
+
+    # driver state a checkpoint keeps as plain JSON under the attribute's own name; the rest of
+    # it (scene, YADE scene, z0, mass_of, radii, rng, wall time) is converted in checkpoint/resume
+    _PLAIN_STATE = ("queue", "last_group", "next_insert_time", "t0", "history", "quiet_checks", "steps0", "layer",
+                    "first_particle_id", "preexisting", "preexisting_energy", "gravity_work0", "deferred_total",
+                    "material_names")
+
+    def _start(self, engine, scene, out_dir, progress, log, checkpoint_every, wall_before=0.0):
+        """The fields of a run that are not saved: set by __init__ and resume alike."""
+        self.engine = engine
+        self.scene = scene
+        self.out_dir = out_dir
+        self.progress = progress
+        self.log = log or (lambda msg: print(msg, flush=True))
+        self.checkpoint_every = checkpoint_every
+        self.wall_start = time.time()
+        self.wall_before = wall_before
         self.status = RUNNING
         self.message = ""
         self.ke_scale = contact.ke_star_scale(scene)
-        self.r_max = float(self.radii.max())
-        self.mass_of = {}
         self._last_checkpoint = time.time()
-        self.deferred_total = 0
-        self.gravity_work0 = -float(dict(engine.O.energy.items()).get("gravWork", 0.0)) if scene.checks.track_energy else 0.0
 
     # ------------------------------------------------------------------ pieces
     @property
@@ -400,18 +410,13 @@ class Deposition:
         sim = os.path.join(self.out_dir, "checkpoint.yade.gz")
         tmp = os.path.join(self.out_dir, f"checkpoint.{os.getpid()}.tmp.yade.gz")
         O.save(tmp)
-        state = {
-            "scene": self.scene.to_dict(), "ys": self.ys.state(), "queue": self.queue,
-            "z0": {str(k): v for k, v in self.z0.items()},
-            "mass_of": {str(k): v for k, v in self.mass_of.items()}, "last_group": self.last_group,
-            "next_insert_time": self.next_insert_time, "t0": self.t0, "history": self.history,
-            "quiet_checks": self.quiet_checks, "wall_time": self.wall_time(), "steps0": self.steps0,
-            "rng": self.rng.bit_generator.state, "layer": self.layer, "first_particle_id": self.first_particle_id,
-            "preexisting": self.preexisting, "preexisting_energy": self.preexisting_energy,
-            "gravity_work0": self.gravity_work0,
-            "deferred_total": self.deferred_total, "radii": self.radii.tolist(), "material_names": self.material_names,
+        state = {k: getattr(self, k) for k in self._PLAIN_STATE}
+        state.update({
+            "scene": self.scene.to_dict(), "ys": self.ys.state(),
+            "z0": {str(k): v for k, v in self.z0.items()}, "mass_of": {str(k): v for k, v in self.mass_of.items()},
+            "rng": self.rng.bit_generator.state, "radii": self.radii.tolist(), "wall_time": self.wall_time(),
             "sim_file": os.path.basename(sim), "time": O.time, "iter": O.iter,
-        }
+        })
         os.replace(tmp, sim)
         atomic_write(os.path.join(self.out_dir, "checkpoint.json"), json.dumps(state))
         self._last_checkpoint = time.time()
@@ -430,39 +435,16 @@ class Deposition:
             raise RuntimeError(f"checkpoint files in {out_dir} do not belong together")
         ys = engine.YadeScene.attach(scene, state["ys"])
         self = cls.__new__(cls)
-        self.engine = engine
-        self.scene = scene
-        self.out_dir = out_dir
-        self.progress = progress
-        self.log = log or (lambda msg: print(msg, flush=True))
-        self.checkpoint_every = checkpoint_every
-        self.layer = state["layer"]
+        self._start(engine, scene, out_dir, progress, log, checkpoint_every, wall_before=state["wall_time"])
+        for k in cls._PLAIN_STATE:
+            setattr(self, k, state[k])
+        self.ys = ys
         self.rng = np.random.default_rng()
         self.rng.bit_generator.state = state["rng"]
         self.radii = np.array(state["radii"])
-        self.material_names = state["material_names"]
-        self.first_particle_id = state["first_particle_id"]
-        self.queue = state["queue"]
-        self.ys = ys
+        self.r_max = float(self.radii.max())
         self.z0 = {int(k): v for k, v in state["z0"].items()}
         self.mass_of = {int(k): v for k, v in state["mass_of"].items()}
-        self.last_group = state["last_group"]
-        self.next_insert_time = state["next_insert_time"]
-        self.t0 = state["t0"]
-        self.history = state["history"]
-        self.quiet_checks = state["quiet_checks"]
-        self.wall_start = time.time()
-        self.wall_before = state["wall_time"]
-        self.steps0 = state["steps0"]
-        self.status = RUNNING
-        self.message = ""
-        self.ke_scale = contact.ke_star_scale(scene)
-        self.r_max = float(self.radii.max())
-        self._last_checkpoint = time.time()
-        self.deferred_total = state["deferred_total"]
-        self.preexisting = state["preexisting"]
-        self.preexisting_energy = state["preexisting_energy"]
-        self.gravity_work0 = state.get("gravity_work0", 0.0)
         self.log(f"[{scene.name}] resumed at t = {engine.O.time:.4f} s ({self.n_inserted}/{self.n_total} inserted)")
         return self
 
