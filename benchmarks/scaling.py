@@ -3,7 +3,7 @@
 What it measures: a settled bed of the bench scene (``benchmarks/speed_error.py``: 576
 particles, 300 x 300 um periodic, seed 1, default settings) tiled kx x ky times sideways
 (periodic in x, y, so the tiled bed is as settled as the original and every tile has the
-same contacts) into N = 1152, 3456, 9216, 28224 particles (about 1e3, 3e3, 1e4, 3e4), then
+same contacts) into N = 1152, 3456, 9216, 17280, 32256, 104832 particles (1e3 to 1e5), then
 continued from rest for a fixed number of steps (a warm-up of 50 steps is not timed).
 Reported: wall time per step, steps/s, particle-steps/s and s per particle-step [s].
 
@@ -43,7 +43,7 @@ from yadelib.fileio import atomic_write  # noqa: E402
 PY = "/usr/bin/python3"
 OUT = os.path.join(ROOT, "results", "bench", "scaling")
 REPORT = os.path.join(ROOT, "reports", "speed_error")
-TILES = [(2, 1), (3, 2), (4, 4), (7, 7)]
+TILES = [(2, 1), (3, 2), (4, 4), (6, 5), (8, 7), (14, 13)]
 PARTICLE_STEPS = 1.0e7  # per timed run: steps = max(200, PARTICLE_STEPS / N)
 WARMUP = 50
 
@@ -176,7 +176,38 @@ def table():
     text = "\n".join(t) + "\n"
     os.makedirs(REPORT, exist_ok=True)
     atomic_write(os.path.join(REPORT, "scaling.md"), text)
+    plot(recs)
     return text
+
+
+def plot(recs):
+    """reports/speed_error/scaling.png: cost per particle-step against N, per engine and threads."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    for (engine, th), style in ((("yade", 1), "o-C0"), (("yade", 2), "o--C0"), (("lammps", 1), "s-C3"), (("lammps", 2), "s--C3")):
+        rs = sorted((r for r in recs if r["engine"] == engine and r["threads"] == th), key=lambda r: r["n_particles"])
+        if rs:
+            ax.plot([r["n_particles"] for r in rs], [1e9 * r["s_per_particle_step"] for r in rs], style[0],
+                    ls="--" if th > 1 else "-", mfc="none" if th > 1 else style[-2:], color=style[-2:], label=f"{'YADE' if engine == 'yade' else 'LAMMPS'}, "
+                    f"{th} {'thread' if engine == 'yade' else 'process'}{'es' if th > 1 and engine != 'yade' else 's' if th > 1 else ''}")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("particles N")
+    ax.set_ylabel("wall time per particle-step [ns]")
+    ax.set_title("settled bench bed tiled sideways (flat = cost per particle constant)", fontsize=9)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90)
+    plt.close(fig)
+    atomic_write(os.path.join(REPORT, "scaling.png"), buf.getvalue())
 
 
 def main():
