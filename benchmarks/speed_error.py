@@ -4,16 +4,19 @@ What it measures (SI units, wall times in s of one process on this 2-core machin
 every point is a deposition of the *bench scene* -- the reference scene
 (``experiments/scenes/reference.toml``) cut sideways to a 300 x 300 um periodic box with the
 same particles per floor area (576 particles, 4 groups of 144 every 12 ms, the same insertion
-heights, PSD, material and stopping rule), so that the bed is as high as the reference's --
-insertion volume 960-1460 um, see BENCH -- with ONE knob changed from the scene's default.  The *converged reference* is the same scene
-with dt = 0.05 T_R and KE* < 1e-5 (twice the steps per simulated second and a stricter
-settled state); its seed-to-seed spread is the statistical floor of every error.  For each run:
-wall time to the settled bed, steps, particle-steps/s, and the bed's bulk packing fraction,
-mean coordination number (geometric, gap 0), bed height (``analysis.measure``) and the RMS
-distance of g(r) (r/d_mean in [0.5, 3]) from the reference's mean g(r).  LAMMPS
-(``yadelib.lammps.deposit``, granular_tsuji, the project's input) runs the default scene in
-the same benchmark run, and the full-size reference scene too, against YADE on
-``experiments/scenes/reference_fast.toml``.
+volume, PSD, material and stopping rule), so that the bed is as high as the reference's --
+with ONE knob changed from the scene's default (``points``), or the knobs inside the budget
+together (``combined``).  The *converged reference* is the same scene with dt = 0.05 T_R and
+KE* < 1e-5 (twice the steps per simulated second and a stricter settled state); its
+seed-to-seed spread is the statistical floor of every error.  For each run: wall time to the
+settled bed, the time from the scene file to the analysed bed, steps, particle-steps/s, and
+the bed's bulk packing fraction, mean coordination number (geometric, gap 0), bed height
+(``analysis.measure``) and the RMS distance of g(r) (r/d_mean in [0.5, 3]) from the
+reference's mean g(r); for YADE points also the pair restitution error the time step gives
+(``pair_restitution_error``).  LAMMPS (``yadelib.lammps.deposit``, granular_tsuji, the
+project's input) runs the default bench scene in the same benchmark run, and the full-size
+reference scene (``reference.toml``: the LAMMPS reference set-up) and the fast settings at full
+size, against YADE on every combined point at full size.
 
 Every run is a subprocess (one thread unless the point says otherwise), run one after the
 other so the other core stays free; each writes ``<out>/<engine>-<scene identity>.json``, so
@@ -29,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
+import io
 import json
 import math
 import os
@@ -51,28 +55,38 @@ REFERENCE = os.path.join(ROOT, "experiments", "scenes", "reference.toml")
 REFERENCE_FAST = os.path.join(ROOT, "experiments", "scenes", "reference_fast.toml")
 CACHE = os.path.join(ROOT, "results", "bench", "speed_error")
 REPORT = os.path.join(ROOT, "reports", "speed_error")
-SEEDS = (1, 2)
+SEEDS = (1, 2, 3, 4, 5)
 PHI_BUDGET, Z_BUDGET = 0.005, 0.1
+PAIR_E_LIMIT = 0.05  # largest |pair restitution error| (worst phase) a chosen default may give up
 
-# the bench scene: the reference cut to 300 x 300 um, same particles per floor area
+# the bench scene: the reference cut to 300 x 300 um, same particles per floor area and the
+# reference's insertion volume (850-1350 um)
 BENCH = {"box.length_x": 300e-6, "box.length_y": 300e-6, "insertion.target_value": 576,
-         "insertion.group_size": 144, "insertion.z_bottom": 960e-6, "insertion.z_top": 1460e-6, "name": "bench"}
-# (the insertion volume is 110 um higher than the reference's 850-1350 um: deposition's
-# check_scene_runnable rejects 850 um -- it estimates the bed at phi 0.5, 888 um high, for
-# reference.toml too; the bed settles at phi ~ 0.58, ~ 770 um)
+         "insertion.group_size": 144, "name": "bench"}
 REF_NAME = "reference"
+E_SCENE = 1.7e6  # Pa, PA12_soft in reference.toml
 
 
-def rayleigh_fixed(fraction):
-    """Overrides for dt = fraction x T_R exactly (rule 'fixed'): the 'rayleigh' rule caps dt at the
-    dashpot's restitution limit (0.134 T_R here), which would make 0.2 and 0.4 identical."""
-    t_r = contact.scene_rayleigh_time(bench_scene(1))
-    return {"time_step.rule": "fixed", "time_step.value": fraction * t_r}
+def rayleigh_fixed(fraction, youngs_factor=1.0):
+    """Overrides for dt = fraction x T_R exactly (rule 'fixed'; T_R of E x youngs_factor): the
+    'rayleigh' rule caps dt at the dashpot's restitution limit (0.134 T_R here), which would make
+    0.2 and 0.4 identical."""
+    scene = bench_scene(1).with_overrides({"materials.PA12_soft.youngs_modulus": youngs_factor * E_SCENE})
+    return {"time_step.rule": "fixed", "time_step.value": fraction * contact.scene_rayleigh_time(scene)}
+
+
+def contact_time_fixed(divisor, youngs_factor=1.0):
+    """Overrides for the viscoelastic law with dt = t_c / divisor exactly (rule 'fixed'; t_c of
+    E x youngs_factor, ``contact.viscoelastic_contact_time``): the 'contact_time' rule caps dt at the
+    restitution limit (about t_c/60 here)."""
+    over = {"contact.law": "viscoelastic", "materials.PA12_soft.youngs_modulus": youngs_factor * E_SCENE}
+    t_c = contact.viscoelastic_contact_time(bench_scene(1).with_overrides({**over, "time_step.rule": "contact_time"}))
+    return {**over, "time_step.rule": "fixed", "time_step.value": t_c / divisor}
 
 
 # name -> (knob, label, overrides, threads).  One knob changed from the default per point.
 def points():
-    E = 1.7e6
+    E = E_SCENE
     return {
         REF_NAME: ("reference", "converged: dt 0.05 T_R, KE* 1e-5", {**rayleigh_fixed(0.05), "stopping.ke_threshold": 1e-5}, 1),
         "default": ("default", "default (dt 0.1 T_R, E 1.7 MPa, KE* 1e-4)", {}, 1),
@@ -82,16 +96,19 @@ def points():
         "E0.1": ("E", "E x 0.1 (170 kPa)", {"materials.PA12_soft.youngs_modulus": 0.1 * E}, 1),
         "E0.3": ("E", "E x 0.3 (510 kPa)", {"materials.PA12_soft.youngs_modulus": 0.3 * E}, 1),
         "E0.01": ("E", "E x 0.01 (17 kPa)", {"materials.PA12_soft.youngs_modulus": 0.01 * E}, 1),
+        # stiffer than the scene (PA12's real E is 1.7 GPa: the scene is real/1000): does the
+        # reference's softness itself move the bed?  (sqrt(10) x the default's steps)
+        "E10": ("E", "E x 10 (17 MPa, real/100)", {"materials.PA12_soft.youngs_modulus": 10 * E}, 1),
         "ke1e-3": ("KE", "KE* < 1e-3", {"stopping.ke_threshold": 1e-3}, 1),
         "ke1e-5": ("KE", "KE* < 1e-5", {"stopping.ke_threshold": 1e-5}, 1),
-        # surface_gap 0 with interval auto was stopped after 2.5 CPU-min (2.6x the default's whole run):
-        # the group just landed *is* the surface, so it never 'leaves' a volume whose bottom is the
-        # surface, and the next group waits until the last one is at rest (1e-3 sqrt(g r)); a gap of
-        # two mean diameters lets a group count as gone as soon as it has landed
+        # surface_gap 0 with interval auto never finished: the group just landed *is* the surface,
+        # so it never 'leaves' a volume whose bottom is the surface (config now refuses it); a gap
+        # of two mean diameters lets a group count as gone as soon as it has landed
         "follow": ("insertion", "follow surface (gap 100 um), interval auto",
                    {"insertion.follow_surface": True, "insertion.interval": "auto", "insertion.surface_gap": 100e-6}, 1),
         "visc": ("law", "viscoelastic (dt t_c/50)", {"contact.law": "viscoelastic", "time_step.rule": "contact_time",
                                                     "time_step.fraction": 0.02}, 1),
+        "visc_tc10": ("law", "viscoelastic, dt t_c/10", contact_time_fixed(10), 1),
         "threads2": ("threads", "2 threads", {"checks.threads": 2}, 2),
         "group72": ("groups", "groups of 72 every 6 ms", {"insertion.group_size": 72, "insertion.interval": 0.006}, 1),
         # not a scene field: the collider's verletDist (engine.py: 0.2 r_min), set on the built
@@ -104,26 +121,81 @@ def points():
 VERLET = {"verlet0.5": 0.5, "verlet0.05": 0.05}
 
 
-# the order runs are started in: everything once (seed 1), then the second seed
-ORDER = [REF_NAME, "default", "E0.1", "E0.01", "dt0.4", "dt0.2", "ke1e-3", "follow", "visc", "group72",
-         "ke1e-5", "dt0.05", "threads2", "E0.3"]
-# the second seed, for lack of time on a shared machine: the reference (its spread is the floor),
-# the default, LAMMPS and the cheap points and candidates of the fast setting
-ORDER_SEED2 = [REF_NAME, "default", "E0.3", "E0.1", "E0.01", "dt0.4", "dt0.2", "ke1e-3", "follow", "visc", "group72"]
+def combined():
+    """name -> (label, overrides of the reference scene, threads): the knobs inside the budget
+    together.  Each runs on the bench scene (its error) and at full size (``full_`` + name)."""
+    ke = {"stopping.ke_threshold": 1e-3}
+    hm = {"materials.PA12_soft.youngs_modulus": 0.3 * E_SCENE, **rayleigh_fixed(0.4, 0.3), **ke}
+    hm01 = {"materials.PA12_soft.youngs_modulus": 0.1 * E_SCENE, **rayleigh_fixed(0.4, 0.1), **ke}
+    return {
+        "fast": ("Hertz-Mindlin, E x 0.3, dt 0.4 T_R, KE* 1e-3", hm, 1),
+        "fast_threads2": ("as fast, 2 threads", {**hm, "checks.threads": 2}, 2),
+        "fast_dt0.6": ("Hertz-Mindlin, E x 0.3, dt 0.6 T_R, KE* 1e-3", {**hm, **rayleigh_fixed(0.6, 0.3)}, 1),
+        "fast_dt0.6_threads2": ("as fast_dt0.6, 2 threads", {**hm, **rayleigh_fixed(0.6, 0.3), "checks.threads": 2}, 2),
+        "fast_E0.1": ("Hertz-Mindlin, E x 0.1, dt 0.4 T_R, KE* 1e-3", hm01, 1),
+        "fast_E0.1_threads2": ("as fast_E0.1, 2 threads", {**hm01, "checks.threads": 2}, 2),
+        "fast_E0.1_dt0.6": ("Hertz-Mindlin, E x 0.1, dt 0.6 T_R, KE* 1e-3", {**hm01, **rayleigh_fixed(0.6, 0.1)}, 1),
+        "fast_visc": ("viscoelastic, E x 0.3, dt t_c/10, KE* 1e-3", {**contact_time_fixed(10, 0.3), **ke}, 1),
+        "fast_visc_tc6": ("viscoelastic, E x 0.3, dt t_c/6, KE* 1e-3", {**contact_time_fixed(6, 0.3), **ke}, 1),
+    }
+
+
+# the order runs are started in: every point once (seed 1), LAMMPS beside the default
+ORDER = [REF_NAME, "default", "E0.1", "E0.01", "dt0.4", "dt0.2", "ke1e-3", "follow", "visc", "visc_tc10", "group72",
+         "ke1e-5", "dt0.05", "threads2", "E0.3", "verlet0.5", "verlet0.05", "E10"]
+# points of the later seeds (the reference's seeds give the floor)
+ORDER_SEED2 = [REF_NAME, "default", "E0.3", "E0.1", "E0.01", "dt0.4", "dt0.2", "ke1e-3", "ke1e-5", "follow", "visc",
+               "visc_tc10", "group72", "dt0.05", "threads2", "verlet0.5", "verlet0.05", "E10"]
+ORDER_SEED3 = [REF_NAME, "default"]
+# seeds 4 and 5: the reference (its mean and floor) and the combined candidates nearest the budget
+ORDER_SEED45 = [REF_NAME]
+MORE_SEEDS = ("fast", "fast_dt0.6", "fast_E0.1")
 
 
 def bench_scene(seed):
     return load_scene(REFERENCE).with_overrides({**BENCH, "seed": seed})
 
 
-def fast_scene(seed):
-    """reference_fast.toml cut to the bench scene's box and particle count (BENCH)."""
-    return load_scene(REFERENCE_FAST).with_overrides({**BENCH, "seed": seed})
-
-
 def point_scene(name, seed):
+    if name in combined():
+        return bench_scene(seed).with_overrides(combined()[name][1])
     _, _, over, threads = points()[name]
     return bench_scene(seed).with_overrides(over)
+
+
+def full_scene(name):
+    """The full-size reference scene (seed 1) with a combined point's overrides."""
+    return load_scene(REFERENCE).with_overrides(combined()[name][1])
+
+
+def pair_restitution_error(scene):
+    """(worst low, worst high) relative error of the pair restitution at the scene's time step:
+    two of the smallest spheres meeting at ``contact.reference_speed`` (the fall from the middle
+    of the insertion volume), over the contact-start phases (``contact.leapfrog_restitution``,
+    which reproduces YADE's impacts to 1e-6).  The figure a coarse dt gives up."""
+    comp, mat, r_min, _ = min(contact._extreme_particles(scene), key=lambda t: t[2])
+    e, dt, v = mat.restitution, contact.scene_time_step(scene), contact.reference_speed(scene)
+    if scene.contact.law == "viscoelastic":
+        h = dt / contact.viscoelastic_contact_time(scene)
+    else:
+        E_eff = contact.effective_modulus(mat.youngs_modulus, mat.poisson_ratio, mat.youngs_modulus, mat.poisson_ratio)
+        h = dt / contact.hertz_time_scale(contact.sphere_mass(r_min, mat.density) / 2, r_min / 2, E_eff, v)
+    err = contact.leapfrog_restitution(scene.contact.law, e, h) / e - 1.0
+    return float(err.min()), float(err.max())
+
+
+def matching_combined(path=REFERENCE_FAST):
+    """The combined point that ``path`` (reference_fast.toml) is, but for its name, or None."""
+    from yadelib.config import scene_to_dict
+
+    want = scene_to_dict(load_scene(path))
+    want.pop("name", None)
+    for name in combined():
+        d = scene_to_dict(full_scene(name))
+        d.pop("name", None)
+        if d == want:
+            return name
+    return None
 
 
 def cache_path(engine, scene, out=CACHE, name=None):
@@ -195,10 +267,13 @@ def run_one(engine, scene_path, out_json, label):
         p = bed.provenance
         rec.update(steps=p["steps"], wall_time_s=p["wall_time_s"], simulated_time_s=p["simulated_time_s"],
                    dt_s=p["dt"], particle_steps=p["particle_steps"], threads=scene.checks.threads)
-    rec.update(status=bed.status, n_particles=int(bed.n), process_time_s=time.time() - t0,
-               host_load_end=os.getloadavg()[0])
+    rec.update(status=bed.status, n_particles=int(bed.n), host_load_end=os.getloadavg()[0])
     rec["particle_steps_per_s"] = rec["particle_steps"] / rec["wall_time_s"]
+    a0 = time.time()
     rec.update(bed_numbers(bed))
+    # process_time_s: from the scene file to the analysed bed (engine import and set-up, the
+    # deposition, analysis.measure) -- "time to a settled, analysed bed"
+    rec.update(analysis_time_s=time.time() - a0, process_time_s=time.time() - t0)
     atomic_write(out_json, json.dumps(rec))
 
 
@@ -232,33 +307,46 @@ def launch(engine, scene, label, out, threads=1, log=print, name=None):
 # --------------------------------------------------------------------------- the study
 
 def jobs(seeds=SEEDS):
-    """(engine, name, seed, scene, label, threads) in the order they are started."""
+    """(engine, name, seed, scene, label, threads) in the order they are started: seed 1 of
+    every point (LAMMPS after the default), the combined points and the full-size runs, then
+    the later seeds."""
+    pts, comb = points(), combined()
     out = []
-    pts = points()
-    for s in seeds:
-        for name in (ORDER if s == seeds[0] else ORDER_SEED2):
+
+    def bench(names, s):
+        for name in names:
             knob, label, over, threads = pts[name]
             out.append(("yade", name, s, point_scene(name, s), label, threads))
             if name == "default":
                 out.append(("lammps", "lammps", s, bench_scene(s), "LAMMPS granular_tsuji, default", 1))
-    # full size: YADE on reference_fast.toml, LAMMPS on reference.toml, seed 1
-    full = []
-    if os.path.exists(REFERENCE_FAST):
-        # the chosen settings together, on the bench scene (their combined error) and at full size
-        for s in seeds:
-            full.append(("yade", "fast", s, fast_scene(s), "reference_fast settings on the bench scene", 1))
-        full.append(("yade", "full_fast", 1, load_scene(REFERENCE_FAST), "full size: reference_fast.toml", 1))
-        full.append(("lammps", "full_lammps_fast", 1, load_scene(REFERENCE_FAST), "full size: reference_fast.toml, LAMMPS", 1))
-    full.append(("lammps", "full_lammps", 1, load_scene(REFERENCE), "full size: reference.toml, LAMMPS", 1))
-    # LAMMPS full size after the first seed; YADE full size once seed 2 has its reference,
-    # default, LAMMPS and E0.3 (reference_fast.toml is chosen from the first seed's results)
-    k = len(ORDER) + 1
-    tail = [("yade", "verlet0.5", seeds[0], point_scene("verlet0.5", seeds[0]), points()["verlet0.5"][1], 1)]
-    fast = [j for j in full if j[1] == "fast"]
-    full_fast = [j for j in full if j[1] in ("full_fast", "full_lammps_fast")]
-    full_lammps = [j for j in full if j[1] == "full_lammps"]
-    return (out[:k] + full_lammps + fast[:1] + full_fast + out[k:k + 3] + fast[1:] + out[k + 3:k + 4] + out[k + 4:]
-            + tail)
+
+    def comb_bench(s, names):
+        for name in names:
+            label, over, threads = comb[name]
+            out.append(("yade", name, s, point_scene(name, s), label, threads))
+
+    lists = {1: ORDER, 2: ORDER_SEED2, 3: ORDER_SEED3}
+    for k, s in enumerate(seeds):
+        bench(lists.get(k + 1, ORDER_SEED45), s)
+        comb_bench(s, list(comb) if k < 3 else MORE_SEEDS)
+        if k == 0:
+            # full size (seed 1): LAMMPS on reference.toml (the reference set-up) and on the
+            # fast settings; YADE on every combined point
+            out.append(("lammps", "full_lammps", 1, load_scene(REFERENCE), "full size: reference.toml, LAMMPS", 1))
+            for name, (label, over, threads) in comb.items():
+                if threads == 1 and full_scene(name).contact.law == "hertz_mindlin":
+                    out.append(("lammps", "full_lammps_" + name, 1, full_scene(name), f"full size: LAMMPS, {label}", 1))
+            for name, (label, over, threads) in comb.items():
+                out.append(("yade", "full_" + name, 1, full_scene(name), "full size: " + label, threads))
+    return out
+
+
+def knob_of(name, engine):
+    if name in points():
+        return points()[name][0]
+    if name in combined():
+        return "combined"
+    return "lammps" if engine == "lammps" and not name.startswith("full") else "full"
 
 
 def collect(out=CACHE, seeds=SEEDS):
@@ -267,8 +355,7 @@ def collect(out=CACHE, seeds=SEEDS):
         path = cache_path(engine, scene, out, name)
         if os.path.exists(path):
             r = json.load(open(path))
-            r.update(name=name, seed=s, knob=points().get(name, ("lammps" if engine == "lammps" else
-                                                               "combined" if name == "fast" else "full",))[0])
+            r.update(name=name, seed=s, knob=knob_of(name, engine), label=label)
             recs.append(r)
     return recs
 
@@ -299,7 +386,8 @@ def summarise(recs):
         vals = [r[key] for r in ref]
         floor[key] = float(np.std(vals, ddof=1)) if len(vals) > 1 else float("nan")
     rows = []
-    names = [REF_NAME] + [n for n in ORDER if n != REF_NAME] + ["verlet0.5", "lammps", "fast", "full_fast", "full_lammps", "full_lammps_fast"]
+    names = ([REF_NAME] + [n for n in ORDER if n != REF_NAME] + ["lammps"] + list(combined())
+             + ["full_lammps"] + ["full_lammps_" + n for n in combined()] + ["full_" + n for n in combined()])
     for name in names:
         rs = [r for r in recs if r["name"] == name]
         if not rs:
@@ -309,7 +397,7 @@ def summarise(recs):
                "seeds": [r["seed"] for r in good], "status": ",".join(sorted({r["status"] for r in rs})),
                "message": "; ".join(r.get("message", "")[:200] for r in rs if not ok(r))}
         if good:
-            for k in ("wall_time_s", "cpu_time_s", "particle_steps", "steps", "particle_steps_per_s", "simulated_time_s", "dt_s", "n_particles"):
+            for k in ("wall_time_s", "cpu_time_s", "process_time_s", "particle_steps", "steps", "particle_steps_per_s", "simulated_time_s", "dt_s", "n_particles"):
                 v = [r[k] for r in good if k in r]
                 row[k] = float(np.mean(v)) if v else float("nan")
             for key, _, _ in OBS:
@@ -390,16 +478,25 @@ def make_report(out=CACHE, report=REPORT, seeds=SEEDS, scaling_json=None):
         axes[0].set_ylabel(f"|error| of {title}")
         fig.suptitle(f"bench scene (576 particles): {title} -- green: inside both budgets, red: LAMMPS")
         fig.tight_layout()
-        fig.savefig(os.path.join(report, f"pareto_{short}.png"), dpi=80)
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=80)
         plt.close(fig)
+        atomic_write(os.path.join(report, f"pareto_{short}.png"), buf.getvalue())
     # the summary table
-    t = ["| point | knob | seeds | status | wall [s] | CPU [s] | steps | M particle-steps | particle-steps/s | phi | dphi | Z | dZ | h [um] | dh [um] | g dist | in budget |",
-         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    t = ["| point | knob | seeds | status | wall [s] | CPU [s] | steps | M particle-steps | particle-steps/s | pair e error [%] "
+         "| phi | dphi | Z | dZ | h [um] | dh [um] | g dist | in budget |",
+         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in rows:
+        if row["engine"] == "yade" and (row["name"] in points() or row["name"] in combined()):
+            lo, hi = pair_restitution_error(point_scene(row["name"], 1))
+            e_err = f"{100 * lo:+.1f}..{100 * hi:+.1f}"
+        else:
+            e_err = "-"
         t.append("| " + " | ".join([
             f"{row['name']} ({row['label']})", row["knob"], ",".join(map(str, row["seeds"])), row["status"],
             fmt(row.get("wall_time_s"), ".1f"), fmt(row.get("cpu_time_s"), ".1f"), fmt(row.get("steps"), ".0f"),
             fmt(row.get("particle_steps", float("nan")) / 1e6, ".0f"), fmt(row.get("particle_steps_per_s"), ".3g"),
+            e_err,
             fmt(row.get("packing_fraction"), ".4f"), fmt(row.get("err_packing_fraction"), "+.4f"),
             fmt(row.get("coordination_number"), ".3f"), fmt(row.get("err_coordination_number"), "+.3f"),
             fmt(row.get("bed_height", float("nan")) * 1e6, ".1f"), fmt(row.get("err_bed_height", float("nan")) * 1e6, "+.1f"),
@@ -410,30 +507,82 @@ def make_report(out=CACHE, report=REPORT, seeds=SEEDS, scaling_json=None):
     return floor, rows, table
 
 
-def key_figures(rows):
+def model_of(name):
+    """A 2-thread point runs the same model as its 1-thread twin (threads change only the
+    summation order, i.e. the realisation): they share one budget decision."""
+    return name[:-len("_threads2")] if name.endswith("_threads2") else name
+
+
+def pooled_errors(rows, name, floor=None):
+    """Errors over every settled run of ``name``'s model (the point and its 2-thread twin), each
+    run weighted alike: dict with dphi, dZ, runs, within (inside the budget) and, given the
+    reference's seed s.d. ``floor`` as the spread of one run, se_phi / se_Z (standard error of
+    the difference, sd sqrt(1/runs + 1/reference runs)) and robust (inside by more than one
+    standard error: the budget is not decided by the noise)."""
+    by = {r["name"]: r for r in rows}
+    parts = [by[n] for n in (model_of(name), model_of(name) + "_threads2") if n in by and by[n].get("seeds")]
+    n = sum(len(r["seeds"]) for r in parts)
+    out = {"dphi": float("nan"), "dZ": float("nan"), "runs": n, "within": None, "robust": None,
+           "se_phi": float("nan"), "se_Z": float("nan")}
+    if not n:
+        return out
+    out["dphi"] = sum(len(r["seeds"]) * r["err_packing_fraction"] for r in parts) / n
+    out["dZ"] = sum(len(r["seeds"]) * r["err_coordination_number"] for r in parts) / n
+    out["within"] = abs(out["dphi"]) <= PHI_BUDGET and abs(out["dZ"]) <= Z_BUDGET
+    n_ref = len(by.get(REF_NAME, {}).get("seeds", []))
+    if floor and n_ref:
+        k = math.sqrt(1.0 / n + 1.0 / n_ref)
+        out["se_phi"], out["se_Z"] = floor["packing_fraction"] * k, floor["coordination_number"] * k
+        out["robust"] = (abs(out["dphi"]) + out["se_phi"] <= PHI_BUDGET and abs(out["dZ"]) + out["se_Z"] <= Z_BUDGET)
+    return out
+
+
+def key_figures(rows, floor=None):
     """Fastest YADE point inside the budget and the YADE/LAMMPS ratios (from the summary rows)."""
     by = {r["name"]: r for r in rows}
+    has = lambda n, k="wall_time_s": n in by and math.isfinite(by[n].get(k, float("nan")))  # noqa: E731
     cand = [r for r in rows if r.get("within_budget") and r["engine"] == "yade" and r["name"] != REF_NAME
             and "wall_time_s" in r]
     out = {"fastest_in_budget": min(cand, key=lambda r: r["wall_time_s"]) if cand else None,
            "cheapest_in_budget_particle_steps": min(cand, key=lambda r: r["particle_steps"]) if cand else None}
-    lmp, dflt = by.get("lammps"), by.get("default")
-    if lmp and dflt and "wall_time_s" in lmp and "wall_time_s" in dflt:
+    if has("lammps") and has("default"):
+        lmp, dflt = by["lammps"], by["default"]
         out["default_over_lammps_wall"] = dflt["wall_time_s"] / lmp["wall_time_s"]
         out["lammps_over_default_particle_steps_per_s"] = lmp["particle_steps_per_s"] / dflt["particle_steps_per_s"]
         if out["fastest_in_budget"]:
             out["fastest_over_lammps_wall"] = out["fastest_in_budget"]["wall_time_s"] / lmp["wall_time_s"]
-        if math.isfinite(lmp.get("cpu_time_s", float("nan"))) and math.isfinite(dflt.get("cpu_time_s", float("nan"))):
+        if has("lammps", "cpu_time_s") and has("default", "cpu_time_s"):
             out["default_over_lammps_cpu"] = dflt["cpu_time_s"] / lmp["cpu_time_s"]
-    ff, fl = by.get("full_fast"), by.get("full_lammps")
-    if ff and fl and "wall_time_s" in ff and "wall_time_s" in fl:
-        out["full_fast_over_lammps_wall"] = ff["wall_time_s"] / fl["wall_time_s"]
-        if math.isfinite(ff.get("cpu_time_s", float("nan"))) and math.isfinite(fl.get("cpu_time_s", float("nan"))):
-            out["full_fast_over_lammps_cpu"] = ff["cpu_time_s"] / fl["cpu_time_s"]
-    flf = by.get("full_lammps_fast")
-    if ff and flf and "wall_time_s" in ff and "wall_time_s" in flf:
-        out["full_fast_over_lammps_fast_wall"] = ff["wall_time_s"] / flf["wall_time_s"]
-        out["full_fast_over_lammps_fast_cpu"] = ff["cpu_time_s"] / flf["cpu_time_s"]
+    # full size: every YADE combined point against LAMMPS on reference.toml and on the fast settings
+    out["full"] = {}
+    for name in combined():
+        f = "full_" + name
+        if not has(f):
+            continue
+        pe = pooled_errors(rows, name, floor)
+        lo, hi = pair_restitution_error(point_scene(name, 1))
+        d = {"wall_time_s": by[f]["wall_time_s"], "process_time_s": by[f].get("process_time_s", float("nan")),
+             "in_budget_on_bench": pe["within"], "robust_in_budget": pe["robust"], "bench_runs": pe["runs"],
+             "bench_dphi": pe["dphi"], "bench_dZ": pe["dZ"], "se_phi": pe["se_phi"], "se_Z": pe["se_Z"],
+             "pair_restitution_error": [lo, hi], "threads": combined()[name][2]}
+        for lname, key in (("full_lammps", "full_lammps"), ("full_lammps_" + model_of(name), "same_settings")):
+            if has(lname):
+                d[f"over_{key}_wall"] = by[f]["wall_time_s"] / by[lname]["wall_time_s"]
+                if has(f, "process_time_s") and has(lname, "process_time_s"):
+                    d[f"over_{key}_analysed"] = by[f]["process_time_s"] / by[lname]["process_time_s"]
+                if has(f, "cpu_time_s") and has(lname, "cpu_time_s"):
+                    d[f"over_{key}_cpu"] = by[f]["cpu_time_s"] / by[lname]["cpu_time_s"]
+        out["full"][name] = d
+    def fastest(ok):
+        good = [n for n, d in out["full"].items() if ok(d) and "over_full_lammps_wall" in d]
+        return ({"name": min(good, key=lambda n: out["full"][n]["wall_time_s"]),
+                 **out["full"][min(good, key=lambda n: out["full"][n]["wall_time_s"])]} if good else None)
+
+    out["fastest_full_in_budget"] = fastest(lambda d: d["in_budget_on_bench"])
+    # the rule reference_fast.toml is chosen by: inside the budget by more than one standard
+    # error, one thread (batch runs share the cores), and pair restitution within +-5 %
+    out["chosen"] = fastest(lambda d: d["robust_in_budget"] and d["threads"] == 1
+                            and max(abs(x) for x in d["pair_restitution_error"]) <= PAIR_E_LIMIT)
     return out
 
 
@@ -443,7 +592,7 @@ def write_index(out=CACHE, report=REPORT, seeds=SEEDS):
     if not res:
         return None
     floor, rows, table = res
-    kf = key_figures(rows)
+    kf = key_figures(rows, floor)
     recs = collect(out, seeds)
     loads = [r[k] for r in recs for k in ("host_load_start", "host_load_end") if k in r]
     missing = []
@@ -452,17 +601,17 @@ def write_index(out=CACHE, report=REPORT, seeds=SEEDS):
             missing.append(f"{name} seed {s_}")
     by = {r["name"]: r for r in rows}
     L = ["# Speed against error of the deposition (issue 8)", "",
-         "Made by `benchmarks/speed_error.py` (sweep, LAMMPS side by side, this page) and `benchmarks/scaling.py` "
-         "(scaling table); the numbers below are copied from `table.md`, `runs.csv`, `summary.json`, `scaling.md` "
-         "written by those scripts.", "",
+         "Made by `benchmarks/speed_error.py` (sweep, LAMMPS side by side, this page), `benchmarks/scaling.py` "
+         "(scaling table) and `benchmarks/step_cost.py` (where a YADE step goes); the numbers below are copied "
+         "from `table.md`, `runs.csv`, `summary.json`, `scaling.md` and `step_cost.md`, written by those scripts; "
+         "the sections from 'What was swept' on (`conclusions.md`) are written by hand from them.", "",
          "## Set-up", "",
          "* **Bench scene**: `experiments/scenes/reference.toml` cut sideways to a 300 x 300 um periodic box with the "
          "same particles per floor area: 576 particles in 4 groups of 144 every 12 ms (the reference: 1600 in 8 x 200), "
-         "PSD, PA12_soft (E = 1.7 MPa), e = 0.8, mu = 0.5, Hertz-Mindlin, dt = 0.1 T_R, KE* < 1e-4.  Its insertion "
-         "volume is 960-1460 um instead of 850-1350 um, because `deposition.check_scene_runnable` rejects 850 um "
-         "(it estimates the bed at phi = 0.5; this rejects `reference.toml` itself -- reported to the lead).",
+         "the same insertion volume (850-1350 um), PSD, PA12_soft (E = 1.7 MPa), e = 0.8, mu = 0.5, Hertz-Mindlin, "
+         "dt = 0.1 T_R, KE* < 1e-4.",
          "* **Converged reference**: the bench scene with dt = 0.05 T_R and KE* < 1e-5 (E is not stiffened: "
-         "E = 1.7 GPa needs 30x more steps, out of reach today), seeds " +
+         "E = 1.7 GPa needs 30x more steps), seeds " +
          ", ".join(map(str, by.get(REF_NAME, {}).get("seeds", []))) + ". "
          "Errors are (mean over a point's seeds) - (mean over the reference's seeds); the *floor* is the sample "
          "s.d. of the reference seeds: " + ", ".join(f"{k} {fmt(v, '.3g')}" for k, v in floor.items() if k != "g_distance") + ".",
@@ -470,11 +619,9 @@ def write_index(out=CACHE, report=REPORT, seeds=SEEDS):
          "surface), mean coordination number Z (geometric contacts, gap 0), bed height (height map), and the RMS "
          "distance of g(r) from the reference seeds' mean g(r) over r/d_mean in [0.5, 3].",
          "* Budget: |dphi| <= 0.005 and |dZ| <= 0.1.",
-         f"* Machine: 2 cores shared with other engineers' runs; load average seen at the start/end of the runs "
-         f"{min(loads):.1f}-{max(loads):.1f} (2 = both cores busy).  Wall times are therefore inflated and noisy "
-         "(the same default setting ran at 1.0e6 particle-steps/s here and ~2e6 on a free core); YADE and LAMMPS "
-         "ran one after the other under the same kind of load.  The right-hand panels use particle-steps, a "
-         "load-free cost (within one engine and law), and `runs.csv` has the CPU time of the later runs." if loads else "",
+         f"* Machine: 2 cores; every run is one process started after the last one ended (1 thread unless the "
+         f"point says 2); load average at the start/end of the runs {min(loads):.1f}-{max(loads):.1f} (1 = one core "
+         "busy, i.e. the benchmark alone).  `runs.csv` has every run's wall and CPU time." if loads else "",
          "", "## Results (bench scene)", "", table, "",
          "Figures: " + ", ".join(f"[{t}](pareto_{sh}.png)" for _, t, sh in OBS), "",
          "![phi](pareto_phi.png)", "", "![Z](pareto_Z.png)", "", "![h](pareto_h.png)", "", "![g](pareto_g.png)", "",
@@ -489,26 +636,59 @@ def write_index(out=CACHE, report=REPORT, seeds=SEEDS):
     for k, text in (("fastest_over_lammps_wall", "its wall time / LAMMPS' (bench scene, same run)"),
                     ("default_over_lammps_wall", "YADE default / LAMMPS wall time to a settled bed (bench scene)"),
                     ("lammps_over_default_particle_steps_per_s", "LAMMPS / YADE particle-steps per second (bench, default)"),
-                    ("default_over_lammps_cpu", "YADE default / LAMMPS CPU time (bench scene, runs with CPU time)"),
-                    ("full_fast_over_lammps_cpu", "YADE `reference_fast.toml` / LAMMPS `reference.toml`, CPU time (full size)"),
-                    ("full_fast_over_lammps_fast_wall", "YADE / LAMMPS, both on `reference_fast.toml`, wall time (full size)"),
-                    ("full_fast_over_lammps_fast_cpu", "YADE / LAMMPS, both on `reference_fast.toml`, CPU time (full size)"),
-                    ("full_fast_over_lammps_wall", "YADE `reference_fast.toml` / LAMMPS `reference.toml`, wall time (full size)")):
+                    ("default_over_lammps_cpu", "YADE default / LAMMPS CPU time (bench scene)")):
         if k in kf:
             L.append(f"* {text}: **{kf[k]:.2f}**")
-    for n in ("full_fast", "full_lammps", "full_lammps_fast"):
+    L += ["", "Full size (1600 particles, seed 1, one run after the other in this benchmark run): wall time to a "
+          "settled bed over LAMMPS' on `reference.toml` (the LAMMPS reference set-up) and over LAMMPS' on the "
+          "same fast settings.  The budget is decided on the bench scene over every run of the model: the point's "
+          "seeds and those of its 2-thread twin (the same model; threads change only the summation order, "
+          "i.e. the realisation).", "",
+          "| YADE point | bench runs (1 + 2 threads) | dphi +- s.e. | dZ +- s.e. | inside the budget (by > 1 s.e.) | pair e error [%] | deposition wall [s] | to analysed bed [s] | / LAMMPS reference (wall) "
+          "| / LAMMPS reference (to analysed bed) | / LAMMPS reference (CPU) | / LAMMPS same settings (wall) |",
+          "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for name, d in kf.get("full", {}).items():
+        yn = {True: "yes", False: "no", None: "-"}
+        lo, hi = d["pair_restitution_error"]
+        L.append(f"| full_{name} ({combined()[name][0]}) | {d['bench_runs']} | {fmt(d['bench_dphi'], '+.4f')} +- "
+                 f"{fmt(d['se_phi'], '.4f')} | {fmt(d['bench_dZ'], '+.3f')} +- {fmt(d['se_Z'], '.3f')} "
+                 f"| {yn[d['in_budget_on_bench']]} ({yn[d['robust_in_budget']]}) | {100 * lo:+.1f}..{100 * hi:+.1f} "
+                 f"| {d['wall_time_s']:.1f} | {fmt(d.get('process_time_s'), '.1f')} | {fmt(d.get('over_full_lammps_wall'), '.2f')} "
+                 f"| {fmt(d.get('over_full_lammps_analysed'), '.2f')} "
+                 f"| {fmt(d.get('over_full_lammps_cpu'), '.2f')} | {fmt(d.get('over_same_settings_wall'), '.2f')} |")
+    if kf.get("fastest_full_in_budget"):
+        f = kf["fastest_full_in_budget"]
+        L += ["", f"Fastest full-size setting inside the budget (by its mean): full_{f['name']} "
+              f"({combined()[f['name']][0]}), {f['wall_time_s']:.1f} s wall, {f['over_full_lammps_wall']:.2f} x "
+              "LAMMPS' reference time."]
+    if kf.get("chosen"):
+        f = kf["chosen"]
+        L += ["", f"**Chosen for `reference_fast.toml`** (inside the budget by more than one standard error, one "
+              f"thread, pair restitution within +-{100 * PAIR_E_LIMIT:.0f} %): **full_{f['name']}** "
+              f"({combined()[f['name']][0]}), {f['wall_time_s']:.1f} s wall, **{f['over_full_lammps_wall']:.2f} x** "
+              f"LAMMPS' reference time ({f.get('over_full_lammps_analysed', float('nan')):.2f} x to the analysed bed)."]
+    match = matching_combined() if os.path.exists(REFERENCE_FAST) else None
+    L += ["", f"`experiments/scenes/reference_fast.toml` is the point **{match}** (checked by this script)." if match
+          else "`experiments/scenes/reference_fast.toml` is none of the combined points (checked by this script).", ""]
+    for n in ["full_lammps"] + ["full_lammps_" + c for c in combined()] + ["full_" + c for c in combined()]:
         if n in by and "wall_time_s" in by[n]:
             r = by[n]
-            L.append(f"* {r['label']}: {r['wall_time_s']:.1f} s wall, {r['steps']:.0f} steps, "
+            L.append(f"* {n} ({r['label']}): {r['wall_time_s']:.1f} s wall, {r['steps']:.0f} steps, "
                      f"{r['particle_steps_per_s']:.3g} particle-steps/s, phi {r['packing_fraction']:.4f}, "
                      f"Z {r['coordination_number']:.3f}, bed height {r['bed_height'] * 1e6:.0f} um")
-    L += ["", "## Scaling (cost per particle-step against N)", ""]
+    L += ["", "## Scaling (cost per particle-step against N; `benchmarks/scaling.py`)", ""]
     sc = os.path.join(report, "scaling.md")
     L.append(open(sc).read() if os.path.exists(sc) else "(not run)")
-    one_seed = [n for n in ORDER if n not in ORDER_SEED2] + ["verlet0.5"]
+    if os.path.exists(os.path.join(report, "scaling.png")):
+        L += ["", "![scaling](scaling.png)"]
+    L += ["", "## Where a YADE step goes (`benchmarks/step_cost.py`)", ""]
+    st = os.path.join(report, "step_cost.md")
+    L.append(open(st).read().split("\n", 2)[2] if os.path.exists(st) else "(not run)")
+    one_seed = [n for n in ORDER if n not in ORDER_SEED2]
     L += ["", "## Not run", "", ", ".join(missing) if missing else "(everything in the job list ran)", "",
-          f"Second seed left out of the job list for lack of time: {', '.join(one_seed)}; the full-size runs "
-          "have one seed.  threads2 (seed 1) was stopped by hand (see below).", ""]
+          f"Points with one seed only: {', '.join(one_seed) or '(none)'}; three seeds: {', '.join(ORDER_SEED3)}, "
+          f"LAMMPS and the combined points; five: the reference and {', '.join(MORE_SEEDS)}; the full-size runs "
+          "have one seed.", ""]
     cc = os.path.join(report, "conclusions.md")
     if os.path.exists(cc):
         L += [open(cc).read()]
