@@ -146,9 +146,10 @@ ORDER = [REF_NAME, "default", "E0.1", "E0.01", "dt0.4", "dt0.2", "ke1e-3", "foll
 # points of the later seeds (the reference's seeds give the floor)
 ORDER_SEED2 = [REF_NAME, "default", "E0.3", "E0.1", "E0.01", "dt0.4", "dt0.2", "ke1e-3", "ke1e-5", "follow", "visc",
                "visc_tc10", "group72", "dt0.05", "threads2", "verlet0.5", "verlet0.05", "E10"]
-ORDER_SEED3 = [REF_NAME, "default"]
-# seeds 4 and 5: the reference (its mean and floor) and the combined candidates nearest the budget
-ORDER_SEED45 = [REF_NAME]
+ORDER_SEED3 = [REF_NAME, "default", "E10"]
+# seeds 4 and 5: the reference (its mean and floor), the stiffer scene (how far the reference's
+# own softness is from a 10x stiffer bed) and the combined candidates nearest the budget
+ORDER_SEED45 = [REF_NAME, "E10"]
 MORE_SEEDS = ("fast", "fast_dt0.6", "fast_E0.1")
 
 
@@ -667,6 +668,13 @@ def write_index(out=CACHE, report=REPORT, seeds=SEEDS):
               f"thread, pair restitution within +-{100 * PAIR_E_LIMIT:.0f} %): **full_{f['name']}** "
               f"({combined()[f['name']][0]}), {f['wall_time_s']:.1f} s wall, **{f['over_full_lammps_wall']:.2f} x** "
               f"LAMMPS' reference time ({f.get('over_full_lammps_analysed', float('nan')):.2f} x to the analysed bed)."]
+    stiff = by.get("E10")
+    if kf.get("chosen") and stiff and stiff.get("seeds"):
+        f = kf["chosen"]
+        L += ["", f"Against the 10x stiffer scene (row E10, E = real/100, {len(stiff['seeds'])} seeds) instead of the "
+              f"converged reference, the chosen point's errors would be dphi {f['bench_dphi'] - stiff['err_packing_fraction']:+.4f}, "
+              f"dZ {f['bench_dZ'] - stiff['err_coordination_number']:+.3f}: the reference's own softness (real/1000) "
+              f"is dphi {-stiff['err_packing_fraction']:+.4f}, dZ {-stiff['err_coordination_number']:+.3f} from that stiffer bed."]
     match = matching_combined() if os.path.exists(REFERENCE_FAST) else None
     L += ["", f"`experiments/scenes/reference_fast.toml` is the point **{match}** (checked by this script)." if match
           else "`experiments/scenes/reference_fast.toml` is none of the combined points (checked by this script).", ""]
