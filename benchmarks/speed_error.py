@@ -99,8 +99,10 @@ def points():
         # stiffer than the scene (PA12's real E is 1.7 GPa: the scene is real/1000): does the
         # reference's softness itself move the bed?  (sqrt(10) x the default's steps)
         "E10": ("E", "E x 10 (17 MPa, real/100)", {"materials.PA12_soft.youngs_modulus": 10 * E}, 1),
+        "E100": ("E", "E x 100 (170 MPa, real/10)", {"materials.PA12_soft.youngs_modulus": 100 * E}, 1),
         "ke1e-3": ("KE", "KE* < 1e-3", {"stopping.ke_threshold": 1e-3}, 1),
         "ke1e-5": ("KE", "KE* < 1e-5", {"stopping.ke_threshold": 1e-5}, 1),
+        "ke1e-6": ("KE", "KE* < 1e-6", {"stopping.ke_threshold": 1e-6}, 1),
         # surface_gap 0 with interval auto never finished: the group just landed *is* the surface,
         # so it never 'leaves' a volume whose bottom is the surface (config now refuses it); a gap
         # of two mean diameters lets a group count as gone as soon as it has landed
@@ -142,10 +144,10 @@ def combined():
 
 # the order runs are started in: every point once (seed 1), LAMMPS beside the default
 ORDER = [REF_NAME, "default", "E0.1", "E0.01", "dt0.4", "dt0.2", "ke1e-3", "follow", "visc", "visc_tc10", "group72",
-         "ke1e-5", "dt0.05", "threads2", "E0.3", "verlet0.5", "verlet0.05", "E10"]
+         "ke1e-5", "dt0.05", "threads2", "E0.3", "verlet0.5", "verlet0.05", "E10", "ke1e-6", "E100"]
 # points of the later seeds (the reference's seeds give the floor)
 ORDER_SEED2 = [REF_NAME, "default", "E0.3", "E0.1", "E0.01", "dt0.4", "dt0.2", "ke1e-3", "ke1e-5", "follow", "visc",
-               "visc_tc10", "group72", "dt0.05", "threads2", "verlet0.5", "verlet0.05", "E10"]
+               "visc_tc10", "group72", "dt0.05", "threads2", "verlet0.5", "verlet0.05", "E10", "ke1e-6"]
 ORDER_SEED3 = [REF_NAME, "default", "E10"]
 # seeds 4 and 5: the reference (its mean and floor), the stiffer scene (how far the reference's
 # own softness is from a 10x stiffer bed) and the combined candidates nearest the budget
@@ -692,11 +694,11 @@ def write_index(out=CACHE, report=REPORT, seeds=SEEDS):
     L += ["", "## Where a YADE step goes (`benchmarks/step_cost.py`)", ""]
     st = os.path.join(report, "step_cost.md")
     L.append(open(st).read().split("\n", 2)[2] if os.path.exists(st) else "(not run)")
-    one_seed = [n for n in ORDER if n not in ORDER_SEED2]
+    groups = {}
+    for row in rows:
+        groups.setdefault(len(row.get("seeds", [])), []).append(row["name"])
     L += ["", "## Not run", "", ", ".join(missing) if missing else "(everything in the job list ran)", "",
-          f"Points with one seed only: {', '.join(one_seed) or '(none)'}; three seeds: {', '.join(ORDER_SEED3)}, "
-          f"LAMMPS and the combined points; five: the reference and {', '.join(MORE_SEEDS)}; the full-size runs "
-          "have one seed.", ""]
+          "Settled seeds per point: " + "; ".join(f"{k if k else 'none (unstable)'}: {', '.join(v)}" for k, v in sorted(groups.items())) + ".", ""]
     cc = os.path.join(report, "conclusions.md")
     if os.path.exists(cc):
         L += [open(cc).read()]
