@@ -498,10 +498,9 @@ def scene_from_dict(data: dict) -> Scene:
     if box.wall_material not in materials:
         raise ConfigError("box.wall_material", box.wall_material, f"must name a material of [materials]: {', '.join(sorted(materials))}")
 
-    from .psd import diameter_bounds  # local: psd imports this module's dataclasses
+    from .psd import powder_diameter_bounds  # local: psd imports this module's dataclasses
 
-    d_max = max(diameter_bounds(c.size_distribution)[1] for c in powder.components)
-    d_min = min(diameter_bounds(c.size_distribution)[0] for c in powder.components)
+    d_min, d_max = powder_diameter_bounds(powder)
     for axis in ("length_x", "length_y"):
         length = getattr(box, axis)
         if box.kind == "periodic" and length < PERIODIC_MIN_LENGTH * d_max * (1 - 1e-12):

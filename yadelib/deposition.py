@@ -66,7 +66,7 @@ def git_commit() -> str:
 
 def check_scene_runnable(scene):
     """Checks that need the PSD drawn: a group must be placeable.  Raises ConfigError."""
-    r_max = max(psd.diameter_bounds(c.size_distribution)[1] for c in scene.powder.components) / 2
+    r_max = psd.powder_diameter_bounds(scene.powder)[1] / 2
     group_volume = scene.insertion.group_size * psd.mixture_mean_particle_volume(scene.powder)
     check_group_fits(scene, group_volume)
     ins = scene.insertion
@@ -310,8 +310,9 @@ class Deposition:
                                   f"(limit checks.max_overlap_fraction = {tol}) {where}: the contact is too soft for "
                                   "the load or the impact speed (raise youngs_modulus), or the time step too large")
         ke = 0.5 * float(np.sum(mass * np.sum(vel ** 2, 1))) + 0.4 * float(np.sum(mass * radii ** 2 * np.sum(angvel ** 2, 1)))
-        released = sum(self.mass_of[b] * (scene.gravity * (self.z0[b] - O.bodies[b].state.pos[2])
-                                          + 0.5 * scene.insertion.velocity ** 2) for b in self.z0)
+        z_now = dict(zip(ids, pos[:, 2]))  # the positions just read, not a second look at every body
+        released = sum(self.mass_of[b] * (scene.gravity * (self.z0[b] - z_now[b]) + 0.5 * scene.insertion.velocity ** 2)
+                       for b in self.z0)
         if scene.checks.track_energy:
             # YADE's own account of the work gravity has done on every body since this run began
             gravity_work = -float(dict(O.energy.items()).get("gravWork", 0.0)) - self.gravity_work0

@@ -145,10 +145,10 @@ class YadeScene:
                 et=MatchMaker(matches=e_in),
                 frictAngle=MatchMaker(matches=self.pair_table(lambda a, b: math.atan(contact.pair_friction(a, b)))))
             law2 = Law2_ScGeom_ViscElPhys_Basic()
-        from .psd import diameter_bounds
+        from .psd import powder_diameter_bounds
 
-        r_min = min(contact._extreme_particles(scene), key=lambda t: t[2])[2]
-        d_max = max(diameter_bounds(c.size_distribution)[1] for c in scene.powder.components)
+        d_min, d_max = powder_diameter_bounds(scene.powder)
+        r_min = d_min / 2
         # <= 0.05 d_max keeps every bounding box below half a period (config.PERIODIC_MIN_LENGTH)
         verlet = min(0.2 * r_min, 0.05 * d_max)
         O.engines = [
@@ -162,9 +162,9 @@ class YadeScene:
     def _add_walls(self):
         box = self.scene.box
         Lx, Ly, H = box.length_x, box.length_y, box.height
-        from .psd import diameter_bounds
+        from .psd import powder_diameter_bounds
 
-        t = max(diameter_bounds(c.size_distribution)[1] for c in self.scene.powder.components)
+        t = powder_diameter_bounds(self.scene.powder)[1]
         mat = self.material_ids[box.wall_material]
         if box.kind == "periodic":
             # YADE keeps unwrapped positions and the box-sphere geometry ignores periodic images,
@@ -211,8 +211,8 @@ class YadeScene:
     def sphere_arrays(self):
         """(positions (N,3) unwrapped, velocities (N,3), angular velocities (N,3), radii (N,), masses (N,)).
 
-        One pass over the bodies, reading each state once and the vectors by component: about
-        6x faster than converting every Vector3 to a tuple (it runs at every check)."""
+        One pass over the bodies, reading each state once and the vectors by component (it runs
+        at every check; converting every Vector3 to a tuple was several times slower)."""
         import numpy as np
 
         out = np.empty((len(self.sphere_ids), 11))

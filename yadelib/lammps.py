@@ -350,8 +350,8 @@ def lammps_setup(scene: Scene, pair: str = "granular_tsuji", insertion_velocity:
                           "must be of one material (use pair='granular_tsuji' for mixtures)")
 
     dt = contact.scene_time_step(scene)
-    r_min = min(psd.diameter_bounds(c.size_distribution)[0] for c in scene.powder.components) / 2
-    r_max = max(psd.diameter_bounds(c.size_distribution)[1] for c in scene.powder.components) / 2
+    d_min, d_max = psd.powder_diameter_bounds(scene.powder)
+    r_min, r_max = d_min / 2, d_max / 2
     n_total = target_particle_count(scene)
     n_max = int(math.ceil(scene.stopping.max_time / dt))
     n_check = max(1, int(round(scene.stopping.check_interval / dt)))

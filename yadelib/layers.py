@@ -122,8 +122,8 @@ FINISHED, NOT_SETTLED, UNSTABLE, UNDERFILLED = "finished", "not settled", "unsta
 
 def powder_radius_bounds(scene) -> tuple:
     """(r_min, r_max) [m] over the scene's powder components."""
-    bounds = [psd.diameter_bounds(c.size_distribution) for c in scene.powder.components]
-    return min(b[0] for b in bounds) / 2, max(b[1] for b in bounds) / 2
+    d_min, d_max = psd.powder_diameter_bounds(scene.powder)
+    return d_min / 2, d_max / 2
 
 
 def default_margin(scene, layer_thickness: float) -> float:

@@ -29,6 +29,12 @@ def diameter_bounds(psd: SizeDistribution) -> tuple:
     return (psd.d_min, psd.d_max)
 
 
+def powder_diameter_bounds(powder: Powder) -> tuple:
+    """(d_min, d_max) [m] over every component of a powder."""
+    bounds = [diameter_bounds(c.size_distribution) for c in powder.components]
+    return min(b[0] for b in bounds), max(b[1] for b in bounds)
+
+
 def number_to_volume(diameters, number_fractions) -> np.ndarray:
     """Volume fractions w_i = f_i d_i^3 / sum f_j d_j^3 of number fractions f_i."""
     d = np.asarray(diameters, float)
