@@ -576,10 +576,13 @@ def key_figures(rows, floor=None):
                 if has(f, "cpu_time_s") and has(lname, "cpu_time_s"):
                     d[f"over_{key}_cpu"] = by[f]["cpu_time_s"] / by[lname]["cpu_time_s"]
         out["full"][name] = d
+
     def fastest(ok):
         good = [n for n, d in out["full"].items() if ok(d) and "over_full_lammps_wall" in d]
-        return ({"name": min(good, key=lambda n: out["full"][n]["wall_time_s"]),
-                 **out["full"][min(good, key=lambda n: out["full"][n]["wall_time_s"])]} if good else None)
+        if not good:
+            return None
+        best = min(good, key=lambda n: out["full"][n]["wall_time_s"])
+        return {"name": best, **out["full"][best]}
 
     out["fastest_full_in_budget"] = fastest(lambda d: d["in_budget_on_bench"])
     # the rule reference_fast.toml is chosen by: inside the budget by more than one standard
