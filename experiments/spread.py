@@ -11,7 +11,10 @@ accounting: particles in = on the plate + in front of the tool + collected past 
 OUT/report.html and OUT/vtk/ (VTK series of the pass: pass-spheres.N.vtk, pass-facets.N.vtk).
 OUT is checked, created and locked before anything runs; a finished result is never overwritten.
 
-No checkpoints yet (yadelib.recoater says why): the command has no --checkpoint-every.
+--checkpoint-every S: a checkpoint every S s of wall time, through the supply, the traverse and the
+settling; --resume goes on from the last one with the same --scene and --set (a difference is
+refused, naming the fields), bit for bit as the checkpointed run would have gone on (yadelib.recoater,
+"Checkpoints").  --resume on a finished run says so and leaves it alone, with that run's exit status.
 Exit status 0: settled; 3: not settled (data saved); 4: unstable (state saved); 2: bad input,
 refused before anything runs.
 """
@@ -31,12 +34,15 @@ from yadelib.fileio import OutputFolderError, prepare_and_lock  # noqa: E402
 from yadelib.spreading import write_layer_json  # noqa: E402
 
 
-def runnable(scene):
+def runnable(checkpointed=False):
     """The pre-run checks of a spreading run (ConfigError naming the field)."""
-    from yadelib import deposition, recoater
+    def check(scene):
+        from yadelib import deposition, recoater
 
-    recoater.check_runnable(scene)
-    deposition.check_scene_runnable(scene)
+        recoater.check_runnable(scene)
+        deposition.check_scene_runnable(scene, checkpointed=checkpointed)
+
+    return check
 
 
 def measure_layer(bed, scene, run, pass_):
@@ -65,22 +71,41 @@ def main(argv=None):
     ap.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
                     help="override a scene field, e.g. --set recoater.speed=0.1 (value as TOML)")
     ap.add_argument("--no-vtk", action="store_true", help="write no VTK series")
+    ap.add_argument("--checkpoint-every", type=float, default=None, help="checkpoint every S seconds of wall time")
+    ap.add_argument("--resume", action="store_true", help="resume from OUT/checkpoint.*")
     args = ap.parse_args(argv)
     from yadelib import deposition
 
-    scene = command_scene(args.scene, args.set, check=runnable)
+    try:
+        deposition.check_checkpoint_every(args.checkpoint_every)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    scene = command_scene(args.scene, args.set, check=runnable(bool(args.checkpoint_every)))
     for warning in spreading_warnings(scene):
         print(f"warning: {warning}", file=sys.stderr)
     try:
         lock = prepare_and_lock(args.out)
-        refuse_used_folder(args.out, deposition)
-    except (ConfigError, OutputFolderError) as exc:
+        if args.resume:
+            deposition.read_checkpoint(args.out)  # a finished run or no checkpoint: said before YADE starts
+        else:
+            refuse_used_folder(args.out, deposition)
+    except deposition.RunFinished as exc:
+        print(exc, file=sys.stderr)
+        return EXIT[exc.status]
+    except (ConfigError, OutputFolderError, deposition.ResumeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    from yadelib.recoater import spread_layer
+    from yadelib.recoater import spreading_run
 
     try:
-        bed, run, pass_ = spread_layer(scene, args.out, vtk=not args.no_vtk)
+        run, pass_ = spreading_run(scene, args.out, vtk=not args.no_vtk, checkpoint_every=args.checkpoint_every,
+                                   resume=args.resume)
+    except (deposition.ResumeError, ConfigError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    try:
+        bed = run.run()
     except deposition.UnstableRun as exc:
         print(f"UNSTABLE: {exc}\n(state so far saved in {args.out}/bed.npz)", file=sys.stderr)
         return 4

@@ -1,7 +1,7 @@
 """The recoater pass (YADE): particles are conserved through a pass, a gap below the smallest sphere lets
 nothing under the blade, a roller spreads too, the layer's mass per area stays below gap x rho x 0.74,
-and a run asking for checkpoints (not yet supported through the pass) is refused.  Tiny scenes (60
-spheres in a 150 um wide periodic strip), seconds each."""
+and a pass killed mid-traverse and resumed ends with the layer of the run not killed, bit for bit.
+Tiny scenes (60 spheres in a 150 um wide periodic strip), seconds each."""
 import os
 import subprocess
 
@@ -93,10 +93,67 @@ def test_a_counter_rotating_roller_spreads_a_layer_and_conserves_the_particles(t
     assert acc["particles_on_plate"] > 0 and acc["particles_past_edge"] > 0 and pass_.work(run) > 0
 
 
-def test_a_spreading_run_with_checkpoints_is_refused_before_it_starts(tmp_path):
-    out = tmp_path / "out"
-    env = dict(os.environ, OMP_NUM_THREADS="1")
+def test_a_pass_killed_mid_traverse_and_resumed_ends_with_the_layer_of_the_run_not_killed(tmp_path):
+    """A checkpointed pass writes a checkpoint halfway through the traverse and goes on to the end
+    (the reference); that checkpoint, copied aside as a kill would leave it, is resumed by
+    spread.py in a fresh process: the same layer bit for bit (positions, velocities, steps, KE*
+    history) and the same layer.json (metrics and accounting) and tool record (travel, work)."""
+    import json
+    import shutil
+    import sys
+
+    from yadelib import recoater
+
+    sys.path.insert(0, os.path.join(ROOT, "experiments"))
+    from spread import measure_layer
+
+    more = {"stopping.max_time": 0.045}
+    scene = tiny(**more)
+    ref, killed = tmp_path / "reference", tmp_path / "killed"
+    killed.mkdir()
+    run, pass_ = recoater.spreading_run(scene, str(ref), vtk=False, progress=False, checkpoint_every=1e9)
+    copied = {}
+    on_chunk, checkpoint = pass_.on_chunk, run.checkpoint
+
+    def mid_traverse(r):
+        on_chunk(r)
+        if pass_.phase == recoater.TRAVERSE and pass_.travelled > pass_.distance / 2 and not copied:
+            r._last_checkpoint = -1e10  # a checkpoint at this check
+
+    def checkpoint_and_copy():
+        checkpoint()
+        state = json.loads((ref / "checkpoint.json").read_text())
+        for name in ("checkpoint.json", state["sim_file"], "supply.npz"):
+            shutil.copy(ref / name, killed / name)
+        copied["state"] = state
+
+    pass_.on_chunk, run.checkpoint = mid_traverse, checkpoint_and_copy
+    bed = run.run()
+    saved = copied["state"]["stages"][0]
+    assert saved["phase"] == "traverse" and 0.5 * pass_.distance < saved["travelled"] < pass_.distance
+    assert pass_.done(run) and bed.n > 0
+    sets = [f"--set={k}={v!r}" for k, v in {**TINY, **more}.items()]
     proc = subprocess.run(["/usr/bin/python3", os.path.join(ROOT, "experiments", "spread.py"), "--scene", SPREAD_SMALL,
-                           "--out", str(out), "--checkpoint-every", "60"], env=env, capture_output=True, text=True,
-                          timeout=120, cwd=ROOT)
-    assert proc.returncode == 2 and "Traceback" not in proc.stderr and "checkpoint" in proc.stderr, proc.stderr
+                           "--out", str(killed), "--resume", "--no-vtk", *sets], env=dict(os.environ, OMP_NUM_THREADS="1"),
+                          capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert proc.returncode in (0, 3) and "resumed at" in proc.stdout, proc.stderr[-3000:]
+    from yadelib.bed import Bed
+
+    resumed = Bed.load(killed / "bed.npz")
+    assert resumed.status == bed.status and resumed.n == bed.n
+    order, ref_order = np.argsort(resumed.particle_ids), np.argsort(bed.particle_ids)
+    assert np.array_equal(resumed.particle_ids[order], bed.particle_ids[ref_order])
+    assert np.array_equal(resumed.positions[order], bed.positions[ref_order])
+    assert np.array_equal(resumed.velocities[order], bed.velocities[ref_order])
+    assert resumed.provenance["steps"] == bed.provenance["steps"]
+    assert np.array_equal(resumed.history["ke_star"], bed.history["ke_star"])
+    ref_stage, got_stage = bed.provenance["extra"]["stages"][0], resumed.provenance["extra"]["stages"][0]
+    for key in ("phase", "travelled_m", "tool_x_m", "work_j", "traverse_simulated_s", "particles_in",
+                "particles_on_plate", "particles_in_front", "particles_past_far_edge", "particles_past_back_edge"):
+        assert got_stage[key] == ref_stage[key], key
+    expected, _ = measure_layer(bed, scene, run, pass_)
+    layer = json.loads((killed / "layer.json").read_text())
+    for key in ("layer_packing_fraction", "layer_packing_fraction_sd", "coverage", "surface_rq", "mass_per_area",
+                "particles_in", "particles_on_plate", "particles_in_front", "particles_past_edge", "tool_work_j"):
+        assert layer[key] == expected[key], key
+    assert not (killed / "checkpoint.json").exists()  # a finished run keeps no checkpoint

@@ -27,11 +27,19 @@ and would roll on the smooth floor for ever), are taken out (``Deposition.remove
 and counted (``collected``, their persistent ids).  ``accounting(run)``: particles in = on the plate
 (centre behind the tool's rear face) + in front of the tool + collected past the edge.
 
-Checkpoints.  Not yet: a run with the pass refuses ``checkpoint_every``.  Passing the heap
-through YADE's save/load at every check (as a checkpointed run does, ``Deposition.round_trip``)
-kept the supply leaning on the column's facet walls from settling (KE* stayed at 3-5e-3 where the
-run without reloads went below 1e-3): some contact state of facet contacts does not survive the
-reload.
+Checkpoints.  ``state()`` / ``restore(run, state)`` keep the pass in checkpoint.json: its phase,
+the tool's travel (its position x_start + travelled; its velocity and, for a roller, its turning
+axis are the kinematic engines', which come back with YADE's file), the work it has done, the
+body ids of the tool, the plate and a dosing column, the collector's particles, the quiet checks
+of the supply and the VTK frame count; ``restore`` hands the per-step account back to the pass.
+A checkpointed run passes through YADE's save/load at every check (``Deposition.round_trip``),
+so a resumed pass is bit-identical to the checkpointed run not interrupted (``tests/test_recoater.py``:
+a blade's pass killed halfway through the traverse; the roller's state is the same plus its
+turning axis, kept in YADE's file, and is not tested apart).  An earlier attempt saw
+the 750-sphere column of spread_small fail to settle with the reloads (KE* 3-5e-3 where the run
+without them went below 1e-3), before retired bodies were moved out of the collider's reach
+(``engine.retire_bodies``); with that, its supply settles with the reloads too
+(reports/spreading/yade_small.md).
 
 Plate.  ``smooth``: the floor.  ``rough``: a square layer of fixed spheres of the wall
 material (``geometry.square_layer``), not particles of the bed.
@@ -290,6 +298,31 @@ class RecoaterPass(Stage):
                 "traverse_wall_s": (self.traverse_duration or (None, None))[1], **self.accounting(run)}
 
 
+    # ------------------------------------------------------------------ checkpoints
+    _STATE = ("phase", "quiet", "travelled", "total_work", "tool_ids", "plate_ids", "column_ids", "collected",
+              "collected_back", "vtk_frame", "next_vtk_time", "traverse_duration")
+
+    def state(self) -> dict:
+        """The pass's plain state for checkpoint.json (floats kept exactly by JSON); the traverse's
+        wall-clock start is kept as the wall time [s] the traverse had taken so far."""
+        state = {k: getattr(self, k) for k in self._STATE}
+        if self.traverse_times is not None:
+            state["traverse_times"] = [self.traverse_times[0], time.time() - self.traverse_times[1]]
+        return state
+
+    def restore(self, run, state) -> None:
+        """Take the state of :meth:`state` back, on a pass made anew for ``Deposition.resume`` (its
+        bodies and engines come back with YADE's file: :meth:`prepare` is not called)."""
+        for k in self._STATE:
+            value = state[k]
+            setattr(self, k, tuple(value) if k == "traverse_duration" and value is not None else value)
+        if "traverse_times" in state:
+            simulated, wall = state["traverse_times"]
+            self.traverse_times = (simulated, time.time() - wall)
+        if self.phase == TRAVERSE:
+            _ACTIVE["pass"] = self  # the PyRunner restored with YADE's file calls _step()
+
+
 def check_runnable(scene):
     """Refuse (ConfigError naming the field) what the YADE pass cannot run yet."""
     from .config import ConfigError
@@ -300,20 +333,39 @@ def check_runnable(scene):
         raise ConfigError("plate.kind", "bed", "is not yet run by the YADE pass: use 'smooth' or 'rough'")
 
 
-def spread_layer(scene, out_dir=None, *, vtk=True, progress=True, log=None, limits=None, round_trips=None):
-    """Spread one layer of ``scene`` in YADE: (bed, run, pass) -- the spread layer as a settled (or
-    not settled) :class:`yadelib.bed.Bed` (saved to out_dir/bed.npz by the run, its provenance
-    holding the pass's ``record``), the :class:`yadelib.deposition.Deposition` and the
-    :class:`RecoaterPass`.  With ``out_dir``: the settled supply in out_dir/supply.npz and, with
-    ``vtk``, the pass's VTK series in out_dir/vtk/.  ``round_trips``: pass through YADE's save/load at every check (as a checkpointed run does)."""
+def spreading_run(scene, out_dir=None, *, vtk=True, progress=True, log=None, limits=None, checkpoint_every=None,
+                  resume=False):
+    """(run, pass) of a spreading run of ``scene``, not yet run: the
+    :class:`yadelib.deposition.Deposition` with its :class:`RecoaterPass` (with ``out_dir``: the
+    settled supply goes to out_dir/supply.npz and, with ``vtk``, the pass's VTK series to
+    out_dir/vtk/).  ``checkpoint_every`` [s of wall time]: checkpoints as a deposition's;
+    ``resume``: go on from out_dir's checkpoint (``Deposition.resume``, which refuses a scene that
+    differs from the checkpoint's)."""
     from . import deposition
 
     check_runnable(scene)
     vtk_dir = os.path.join(out_dir, "vtk") if out_dir and vtk else None
     supply = os.path.join(out_dir, "supply.npz") if out_dir else None
     pass_ = RecoaterPass(scene, vtk_dir=vtk_dir, supply_path=supply)
-    run = deposition.Deposition(scene, out_dir, stages=[pass_], progress=progress, log=log, limits=limits)
+    if resume:
+        run = deposition.Deposition.resume(out_dir, progress=progress, checkpoint_every=checkpoint_every, log=log,
+                                           scene=scene, stages=[pass_])
+        return run, pass_
+    run = deposition.Deposition(scene, out_dir, stages=[pass_], progress=progress, log=log, limits=limits,
+                                checkpoint_every=checkpoint_every)
     pass_.prepare(run)
+    return run, pass_
+
+
+def spread_layer(scene, out_dir=None, *, vtk=True, progress=True, log=None, limits=None, round_trips=None,
+                 checkpoint_every=None, resume=False):
+    """Spread one layer of ``scene`` in YADE: (bed, run, pass) -- the spread layer as a settled (or
+    not settled) :class:`yadelib.bed.Bed` (saved to out_dir/bed.npz by the run, its provenance
+    holding the pass's ``record``), the :class:`yadelib.deposition.Deposition` and the
+    :class:`RecoaterPass` (see :func:`spreading_run`).  ``round_trips``: pass through YADE's
+    save/load at every check (as a checkpointed run does) without writing checkpoints."""
+    run, pass_ = spreading_run(scene, out_dir, vtk=vtk, progress=progress, log=log, limits=limits,
+                               checkpoint_every=checkpoint_every, resume=resume)
     if round_trips is not None:
         run.round_trips = bool(round_trips)
     bed = run.run()
