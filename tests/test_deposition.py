@@ -205,6 +205,52 @@ def test_random_placement_never_overlaps_and_defers_what_does_not_fit():
     assert np.all(pos[:, 2] - r >= 0) and np.all(pos[:, 2] + r <= 200e-6)
 
 
+def test_random_placement_takes_the_first_free_candidate_of_its_draw():
+    # each sphere draws max_attempts candidates at once and takes the first that overlaps nothing
+    # placed (the same draw and choice whatever block size the test runs in)
+    from yadelib import insertion
+
+    radii = np.random.default_rng(2).choice([17.5e-6, 25e-6, 32.5e-6], 120)
+    low, high, per, attempts = np.zeros(3), np.array([200e-6, 200e-6, 260e-6]), np.array([200e-6, 200e-6]), 30
+    pos, placed, deferred = place_group(radii, low, high, np.random.default_rng(9), tuple(per), max_attempts=attempts)
+    assert len(deferred) > 0 and len(placed) > insertion.TRIAL_BLOCK  # a crowded group: later blocks are reached
+    rng = np.random.default_rng(9)
+    kept_p, kept_r, later_block = [], [], 0
+    for k, r in enumerate(radii):
+        lo, hi = low + np.array([0.0, 0.0, r]), high - np.array([0.0, 0.0, r])
+        trials = lo + rng.random((attempts, 3)) * (hi - lo)
+        def gap2(t, q):
+            d = t - q
+            d[:2] -= per * np.round(d[:2] / per)  # the nearest periodic image in x, y
+            return float(d @ d)
+
+        free = [all(gap2(t, q) >= (r + s) ** 2 for q, s in zip(kept_p, kept_r)) for t in trials]
+        if not any(free):
+            assert k in deferred
+            continue
+        first = free.index(True)
+        later_block += first >= insertion.TRIAL_BLOCK
+        j = list(placed).index(k)
+        assert np.array_equal(pos[j], trials[first])
+        kept_p.append(trials[first])
+        kept_r.append(r)
+    assert later_block > 0  # some sphere found its place only past the first block
+
+
+@pytest.mark.yade
+def test_yade_imports_without_ipython_and_a_later_import_gets_the_real_one():
+    # YADE's start-up reads only IPython's version: yadelib.engine gives it a stand-in with the
+    # installed version, takes it out after, and IPython itself stays importable
+    code = ("import sys, importlib.metadata; sys.path.insert(0, sys.argv[1]); import yadelib.engine as e; "
+            "v = importlib.metadata.version('ipython').split('.'); "
+            "print('IPython' in sys.modules, e.yade.runtime.ipython_version == int(v[0]) * 100 + int(v[1])); "
+            "import IPython; print(hasattr(IPython, 'embed'))")
+    res = subprocess.run([sys.executable, "-c", code, ROOT], capture_output=True, text=True, timeout=120,
+                         env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.split()[-3:] == ["False", "True", "True"]
+
+
 def test_yade_batch_gives_one_result_per_row_and_keeps_going_past_a_bad_row(tmp_path):
     out = tmp_path / "out"
     logs = tmp_path / "logs"

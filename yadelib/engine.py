@@ -33,14 +33,46 @@ YADE_PY = "/usr/lib/x86_64-linux-gnu/yade-double/py"
 
 def import_yade(threads: int = 1):
     """Import YADE (once) and return the ``yade`` module; ``threads`` is its thread count
-    unless ``OMP_NUM_THREADS`` is set (YADE reads it at the import, never again)."""
+    unless ``OMP_NUM_THREADS`` is set (YADE reads it at the import, never again).
+
+    From a plain Python, YADE's start-up imports IPython only to read its version
+    (``yade.runtime.ipython_version``, for YADE's interactive shell, which a script never
+    starts): the whole of IPython cost 0.3 s of CPU of the 0.95 s the import took
+    (``benchmarks/time_to_bed.py``).  While YADE is imported, ``IPython`` is a stand-in module
+    that carries the installed version and nothing else; it is taken out again afterwards, so
+    a later ``import IPython`` gets the real one."""
     if "yade" not in sys.modules:
         os.environ.setdefault("OMP_NUM_THREADS", str(threads))
         if YADE_PY not in sys.path:
             sys.path.insert(0, YADE_PY)
-    import yade  # noqa: F401
+        stand_in = _ipython_version_stand_in()
+        try:
+            import yade  # noqa: F401
+        finally:
+            if stand_in is not None and sys.modules.get("IPython") is stand_in:
+                del sys.modules["IPython"]
+    import yade  # noqa: F401,F811
 
     return yade
+
+
+def _ipython_version_stand_in():
+    """Put a module ``IPython`` holding only ``__version__`` (the installed IPython's, from its
+    package metadata) into ``sys.modules`` and return it; None (nothing done) when IPython is
+    already imported or its version cannot be read, so YADE imports the real one."""
+    if "IPython" in sys.modules:
+        return None
+    import importlib.metadata
+    import types
+
+    try:
+        version = importlib.metadata.version("ipython")
+    except importlib.metadata.PackageNotFoundError:
+        return None
+    module = types.ModuleType("IPython", "stand-in while YADE is imported (yadelib.engine.import_yade)")
+    module.__version__ = version
+    sys.modules["IPython"] = module
+    return module
 
 
 yade = import_yade()

@@ -98,6 +98,10 @@ def check_group_fits(scene, group_volume: float):
                           f"insertion volume{walls}")
 
 
+TRIAL_BLOCK = 8
+"""Candidate positions ``place_group`` tests against the placed spheres at once."""
+
+
 def place_group(radii, low, high, rng, periodic_lengths=(0.0, 0.0), existing_positions=None,
                 existing_radii=None, max_attempts=200, inset=None):
     """Positions for spheres of ``radii`` inside [low + r, high - r] in z and in x, y where
@@ -124,11 +128,16 @@ def place_group(radii, low, high, rng, periodic_lengths=(0.0, 0.0), existing_pos
         if len(pos) == 0:
             ok_at = 0
         else:
-            # test all candidate positions against all placed spheres at once
-            d = minimum_image(trials[:, None, :] - pos[None, :, :], per[:2])
-            free = np.all(np.einsum("ijk,ijk->ij", d, d) >= (rad[None, :] + r) ** 2, axis=1)
-            hits = np.flatnonzero(free)
-            ok_at = int(hits[0]) if len(hits) else None
+            # the first free candidate, testing the candidates against all placed spheres a block
+            # at a time (the first block almost always holds one: testing all max_attempts at
+            # once cost 3 % of a 1600-sphere fast run); the same candidates, the same choice
+            for start in range(0, max_attempts, TRIAL_BLOCK):
+                block = trials[start:start + TRIAL_BLOCK]
+                d = minimum_image(block[:, None, :] - pos[None, :, :], per[:2])
+                hits = np.flatnonzero(np.all(np.einsum("ijk,ijk->ij", d, d) >= (rad[None, :] + r) ** 2, axis=1))
+                if len(hits):
+                    ok_at = start + int(hits[0])
+                    break
         if ok_at is None:
             deferred.append(k)
             continue
