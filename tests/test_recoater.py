@@ -1,5 +1,6 @@
 """The recoater pass (YADE): particles are conserved through a pass, a gap below the smallest sphere lets
-nothing under the blade, a roller spreads too, the layer's mass per area stays below gap x rho x 0.74,
+nothing under the blade, a tool over an empty plate or above a heap touches nothing and does no work,
+a roller spreads too, the layer's mass per area stays below gap x rho x 0.74,
 and a pass killed mid-traverse and resumed ends with the layer of the run not killed, bit for bit.
 Tiny scenes (60 spheres in a 150 um wide periodic strip), seconds each."""
 import os
@@ -91,6 +92,79 @@ def test_a_counter_rotating_roller_spreads_a_layer_and_conserves_the_particles(t
     assert pass_.done(run)
     assert acc["particles_in"] == 60 == acc["particles_on_plate"] + acc["particles_in_front"] + acc["particles_past_edge"]
     assert acc["particles_on_plate"] > 0 and acc["particles_past_edge"] > 0 and pass_.work(run) > 0
+
+
+# A heap that stays put: 30 spheres poured freely (supply.kind = "heap") onto a rough plate (fixed spheres of
+# d_min), with rolling resistance (hertz_mindlin_dmt, mu_r = 0.3, no adhesion) and e = 0.5, between x = 300
+# and 550 um, 190 um ahead of the tool's front at rest.
+HEAP = {"supply.kind": "heap", "plate.kind": "rough", "contact.law": "hertz_mindlin_dmt", "contact.rolling_friction": 0.3,
+        "materials.PA12_soft.restitution": 0.5, "insertion.x_min": 300e-6, "insertion.x_max": 550e-6, "plate.length_x": 630e-6,
+        "insertion.target_value": 30, "insertion.group_size": 30, "stopping.max_time": 0.1}
+# Between the settled supply and the end of the run, with no tool touching it, two spheres of that heap
+# crept by 0.2 d_min (one on its top, one thrown off it), the others by less than 0.02 d_min; a blade that
+# touched it (a gap of 80 um, below the heap's top of 154 um) pushed 11 of its 28 spheres off the plate and
+# moved those it left by up to 2.7 d_min.
+CREEP = 0.5 * 35e-6
+
+
+def heap_pass(tmp_path, gap, x_end, **more):
+    """A pass over HEAP (and ``more``) with the tool's lowest point ``gap`` [m] above the plate, stopping at
+    ``x_end`` [m]: (bed, run, pass, supply bed, largest |force| [N] on the tool, along x, y or z, at any step)."""
+    from yadelib import recoater
+    from yadelib.bed import Bed
+
+    z_bottom = 35e-6 + gap + 70e-6  # the pour starts above the tool's lowest point (a scene rule)
+    scene = tiny(**{**HEAP, **more}, **{"recoater.gap": gap, "recoater.x_end": x_end, "insertion.z_bottom": z_bottom,
+                            "insertion.z_top": z_bottom + 250e-6})
+    run, pass_ = recoater.spreading_run(scene, str(tmp_path), vtk=False, progress=False)
+    from yade import utils  # imported by the run
+
+    largest = [0.0]
+    step = pass_.step
+
+    def step_and_force():  # the per-step account, then the force on the tool's facets
+        step()
+        largest[0] = max([largest[0]] + [abs(utils.sumForces(pass_.tool_ids, axis))
+                                         for axis in ((1, 0, 0), (0, 1, 0), (0, 0, 1))])
+
+    pass_.step = step_and_force  # what the pass's PyRunner calls every step of the traverse
+    bed = run.run()
+    return bed, run, pass_, Bed.load(str(tmp_path / "supply.npz")), largest[0]
+
+
+def displacement(before, after) -> float:
+    """Largest displacement [m] of a particle of ``after`` since ``before`` (minimum image in x, y)."""
+    index = {int(p): k for k, p in enumerate(before.particle_ids)}
+    d = after.positions - before.positions[[index[int(p)] for p in after.particle_ids]]
+    d[:, :2] -= after.box_lengths[:2] * np.round(d[:, :2] / after.box_lengths[:2])
+    return float(np.max(np.linalg.norm(d, axis=1)))
+
+
+def test_a_tool_over_an_empty_plate_moves_nothing_and_does_no_work(tmp_path):
+    """The blade, its lowest point 100 um above the rough plate's top, crosses the 70 um of the plate behind
+    the supply, which a dosing column held between x = 300 and 550 um while it settled (poured freely, a few
+    spheres thrown off the heap landed under the tool's path).  It touches nothing: the force on its facets
+    is zero at every step (so it moved nothing: by Newton's third law it pushed no body), and so is its work.
+    (The released column slumps by itself, by up to 4 d_min: the spheres are not compared before and after.)"""
+    bed, run, pass_, supply, force = heap_pass(tmp_path, 100e-6, 130e-6, **{"supply.kind": "column"})
+    x = np.mod(supply.positions[:, 0], supply.box_lengths[0])
+    assert np.all(x - supply.radii > 130e-6 + pass_.tool.half_width)  # the plate under its path was empty
+    assert pass_.done(run) and pass_.travelled == pytest.approx(70e-6, abs=pass_.tool.speed * run.engine.O.dt)
+    assert force == 0.0 and pass_.work(run) == 0.0  # not a contact, with the plate or a sphere, at any step
+    assert len(run.engine.O.bodies[pass_.tool_ids[0]].intrs()) == 0
+    acc = pass_.accounting(run)
+    assert acc["particles_on_plate"] == 0 and acc["particles_in_front"] == bed.n > 20  # nothing went under it
+
+
+def test_a_gap_above_the_heap_leaves_it_unchanged(tmp_path):
+    bed, run, pass_, supply, force = heap_pass(tmp_path, 170e-6, 700e-6)
+    x = np.mod(supply.positions[:, 0], supply.box_lengths[0])
+    # the heap's top (and every sphere thrown off it) a sphere's width below the blade's edge
+    assert supply.top < pass_.bottom - 35e-6
+    assert pass_.done(run) and np.all(x + supply.radii < pass_.x - pass_.tool.half_width)  # it passed the heap whole
+    assert force == 0.0 and pass_.work(run) == 0.0  # not a contact at any step
+    assert bed.n == supply.n > 20 and displacement(supply, bed) < CREEP  # none pushed off, none moved
+    assert pass_.accounting(run)["particles_on_plate"] == bed.n  # the heap lies behind the blade, on the plate
 
 
 def test_a_pass_killed_mid_traverse_and_resumed_ends_with_the_layer_of_the_run_not_killed(tmp_path):
