@@ -8,7 +8,7 @@ Writes OUT/bed.npz + OUT/bed.json (the spread layer; its provenance holds the to
 the particle accounting), OUT/supply.npz (the settled supply, before the pass), OUT/layer.json (the
 layer's metrics, analysis.spreading, over the plate less the first and last tool widths, and the
 accounting: particles in = on the plate + in front of the tool + collected past the edge),
-OUT/report.html and OUT/vtk/ (VTK series of the pass: pass-spheres.N.vtk, pass-facets.N.vtk).
+OUT/report.html and OUT/vtk/ (VTK series of the pass: pass-spheres-NNNNNNNN.vtk, pass-facets-NNNNNNNN.vtk, the last frame with the tool at its end).
 OUT is checked, created and locked before anything runs; a finished result is never overwritten.
 
 --checkpoint-every S: a checkpoint every S s of wall time, through the supply, the traverse and the

@@ -171,7 +171,8 @@ def test_a_pass_killed_mid_traverse_and_resumed_ends_with_the_layer_of_the_run_n
     """A checkpointed pass writes a checkpoint halfway through the traverse and goes on to the end
     (the reference); that checkpoint, copied aside as a kill would leave it, is resumed by
     spread.py in a fresh process: the same layer bit for bit (positions, velocities, steps, KE*
-    history) and the same layer.json (metrics and accounting) and tool record (travel, work)."""
+    history) and the same layer.json (metrics and accounting) and tool record (travel, work); its VTK series
+    goes on from the frame the checkpoint had reached."""
     import json
     import shutil
     import sys
@@ -185,7 +186,7 @@ def test_a_pass_killed_mid_traverse_and_resumed_ends_with_the_layer_of_the_run_n
     scene = tiny(**more)
     ref, killed = tmp_path / "reference", tmp_path / "killed"
     killed.mkdir()
-    run, pass_ = recoater.spreading_run(scene, str(ref), vtk=False, progress=False, checkpoint_every=1e9)
+    run, pass_ = recoater.spreading_run(scene, str(ref), vtk=True, progress=False, checkpoint_every=1e9)
     copied = {}
     on_chunk, checkpoint = pass_.on_chunk, run.checkpoint
 
@@ -208,7 +209,7 @@ def test_a_pass_killed_mid_traverse_and_resumed_ends_with_the_layer_of_the_run_n
     assert pass_.done(run) and bed.n > 0
     sets = [f"--set={k}={v!r}" for k, v in {**TINY, **more}.items()]
     proc = subprocess.run(["/usr/bin/python3", os.path.join(ROOT, "experiments", "spread.py"), "--scene", SPREAD_SMALL,
-                           "--out", str(killed), "--resume", "--no-vtk", *sets], env=dict(os.environ, OMP_NUM_THREADS="1"),
+                           "--out", str(killed), "--resume", *sets], env=dict(os.environ, OMP_NUM_THREADS="1"),
                           capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert proc.returncode in (0, 3) and "resumed at" in proc.stdout, proc.stderr[-3000:]
     from yadelib.bed import Bed
@@ -231,3 +232,26 @@ def test_a_pass_killed_mid_traverse_and_resumed_ends_with_the_layer_of_the_run_n
                 "particles_in", "particles_on_plate", "particles_in_front", "particles_past_edge", "tool_work_j"):
         assert layer[key] == expected[key], key
     assert not (killed / "checkpoint.json").exists()  # a finished run keeps no checkpoint
+    # the resumed run goes on with the pass's VTK series (spheres and tool) from the frame it had reached,
+    # frame for frame the reference's
+    frames = {kind: sorted(int(p.name.rsplit("-", 1)[1].split(".")[0]) for p in (killed / "vtk").glob(f"pass-{kind}-*.vtk"))
+              for kind in ("spheres", "facets")}
+    first = saved["vtk_frame"]
+    assert first > 0 and frames["spheres"] == frames["facets"] == list(range(first, first + len(frames["facets"])))
+    assert len(frames["facets"]) >= 2
+    for k in frames["facets"]:
+        for kind in ("spheres", "facets"):
+            name = f"pass-{kind}-{k:08d}.vtk"
+            assert (killed / "vtk" / name).read_bytes() == (ref / "vtk" / name).read_bytes(), name
+    tool_x = [vtk_points(ref / "vtk" / f"pass-facets-{k:08d}.vtk")[:, 0].max() for k in range(first + len(frames["facets"]))]
+    assert np.all(np.diff(tool_x) > 0)  # the tool moves on from frame to frame
+    # the last frame: the tool at its end (to within a step of its travel; VTK keeps 6 digits)
+    assert tool_x[-1] == pytest.approx(pass_.tool.x_end + pass_.tool.half_width, abs=pass_.tool.speed * run.engine.O.dt)
+
+
+def vtk_points(path):
+    """The POINTS of a legacy VTK file [m], (n, 3)."""
+    words = path.read_text().split()
+    k = words.index("POINTS")
+    n = int(words[k + 1])
+    return np.array(words[k + 3:k + 3 + 3 * n], float).reshape(n, 3)

@@ -160,8 +160,12 @@ class RecoaterPass(Stage):
             segment_length=d_min / 2))
 
     def every_chunk(self, run) -> None:
-        """The collector works after every check, the traverse done or not."""
+        """The collector works after every check, the traverse done or not; the check after the
+        traverse ended writes the VTK series' last frame (the tool at its end; ``on_chunk`` is no
+        longer called once the pass is done)."""
         self._collect(run)
+        if self.phase == DONE and self.next_vtk_time < math.inf:
+            self._export_vtk(run, last=True)
 
     def on_chunk(self, run) -> None:
         if self.phase == SUPPLY:
@@ -247,9 +251,9 @@ class RecoaterPass(Stage):
         self._last_line = time.time()
         wall = time.time() - self.traverse_times[1]
         left = self.distance - self.travelled
-        eta = wall * left / self.travelled if self.travelled > 0 else math.nan
+        eta = f"{wall * left / self.travelled:.0f} s" if self.travelled > 0 else "unknown"
         run.log(f"[{self.scene.name}] {self.tool.kind} at x = {self.x * 1e3:.3f} of {self.tool.x_end * 1e3:.3f} mm  "
-                f"work {self.total_work:.3g} J  collected {len(self.collected)}  ETA {eta:.0f} s")
+                f"work {self.total_work:.3g} J  collected {len(self.collected)}  ETA {eta} of the traverse")
 
     def _collect(self, run):
         if not run.ys.sphere_ids:
@@ -263,11 +267,11 @@ class RecoaterPass(Stage):
                                     for k in np.flatnonzero(back)]
             run.remove_particles(out)
 
-    def _export_vtk(self, run):
+    def _export_vtk(self, run, last=False):
         from . import engine
 
         O = engine.O
-        if not self.vtk_dir or self.phase == SUPPLY or O.time < self.next_vtk_time - 0.5 * O.dt:
+        if not self.vtk_dir or self.phase == SUPPLY or (not last and O.time < self.next_vtk_time - 0.5 * O.dt):
             return
         if self._exporter is None:
             from yade import export
