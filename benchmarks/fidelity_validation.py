@@ -87,6 +87,28 @@ def jobs(seeds=SEEDS, scenes=SCENES):
     return out
 
 
+def runs_as_reference(name, setting, seed) -> bool:
+    """True when the YADE run at ``setting`` is the reference run itself: the fast preset fell
+    back to the scene's reference settings (``fidelity.fallback_reason``), so the two runs have
+    the same values (``speed_error.run_values``) and, on one thread, the same trajectory.  The
+    reference run's record stands for it (its CPU and its bed); it is not run twice."""
+    if setting != "fast":
+        return False
+    from yadelib import laws
+
+    fast, ref = scene_of(name, "fast", seed), scene_of(name, "reference", seed)
+    a, b = speed_error.run_values(fast), speed_error.run_values(ref)
+    a.pop("time_step"), b.pop("time_step")  # the preset writes its dt as a value: compare the dt itself
+    return a == b and laws.scene_time_step(fast) == laws.scene_time_step(ref)
+
+
+def record_path(engine, name, setting, seed, scene, out=CACHE):
+    """The cache file of a run (the reference run's for a fast run that is the reference run)."""
+    if engine == "yade" and runs_as_reference(name, setting, seed):
+        scene = scene_of(name, "reference", seed)
+    return speed_error.cache_path(engine, scene, out)
+
+
 def label(engine, name, setting):
     return f"{engine} {name} {setting}"
 
@@ -122,10 +144,11 @@ def collect(out=CACHE, seeds=SEEDS):
     default window's numbers and no ``remeasured``)."""
     recs = []
     for engine, name, setting, seed, scene in jobs(seeds):
-        path = speed_error.cache_path(engine, scene, out)
+        path = record_path(engine, name, setting, seed, scene, out)
         if os.path.exists(path):
             r = json.load(open(path))
-            r.update(engine=engine, scene=name, setting=setting, seed=seed)
+            r.update(engine=engine, scene=name, setting=setting, seed=seed,
+                     same_run_as_reference=engine == "yade" and runs_as_reference(name, setting, seed))
             if r.get("status") == "settled":
                 remeasure(r, path[:-5])
             recs.append(r)
@@ -317,15 +340,152 @@ def make_report(out=CACHE, report=REPORT, seeds=SEEDS):
                      f"{round_to_uncertainty(r['coordination_number'], r.get('coordination_number_se'))} | "
                      f"{r['cpu_time_s']:.1f} | {r['particle_steps']:.3g} |")
     lines.append("")
+    prow = paired_rows(out)
+    if prow:
+        lines += ["## The time to an analysed bed, paired", "",
+                  "`nice -n 10 /usr/bin/python3 benchmarks/fidelity_validation.py --paired N --paired-scenes ...`: "
+                  "YADE at `fast` and LAMMPS at reference settings (seed 1) run in turn, Y L Y L ..., and each "
+                  "pair's ratio is taken, so that the shared machine's load, which changes the CPU a run takes by "
+                  "up to 2x, enters both runs of a pair alike. CPU to the analysed bed: `process_cpu_time_s` "
+                  "(scene file to `analysis.measure`'s numbers: engine import, set-up, deposition, read-out, "
+                  "analysis; lmp included), the figure of the table above; whole processes: the same plus Python's "
+                  "start and the benchmark's imports (about 1 s of CPU in both). The arithmetic: ratio = "
+                  "particle-steps YADE / LAMMPS x CPU per particle-step YADE / LAMMPS x (LAMMPS' deposition / "
+                  "its whole) + YADE's fixed CPU / LAMMPS' whole. `reference` is the full reference scene (1600 "
+                  "spheres, `reference_fast.toml` against LAMMPS on `reference.toml`).", "",
+                  *paired_table(prow), ""]
     st = status_lines(recs, seeds)
     if st:
         lines += ["Runs not in the table (not settled, failed or not run):", "", *st, ""]
     atomic_write(os.path.join(report, "validation.md"), "\n".join(lines) + "\n")
     numbers = [{k: (v._asdict() if hasattr(v, "_asdict") else (dataclass_dict(v) if hasattr(v, "mean") else v))
                 for k, v in r.items()} for r in rows]
+    for r, n in zip(rows, numbers):
+        n["paired"] = next((x for x in prow if x["scene"] == r["scene"]), None)
+    numbers += [{"scene": "reference", "paired": x} for x in prow if x["scene"] == "reference"]
     atomic_write(os.path.join(report, "validation.json"), json.dumps(numbers, indent=1, default=str))
     figure(rows, os.path.join(report, "validation.png"))
     return rows
+
+
+# --------------------------------------------------------------------------- paired times
+
+PAIRED = os.path.join(CACHE, "paired.json")
+PAIRED_SCENES = SCENES + ("reference",)
+"""The scenes of the paired time ratio: the validation's and the full reference (1600 spheres,
+``reference_fast.toml`` against LAMMPS on ``reference.toml``)."""
+
+
+def paired_scenes(name, seed=1):
+    """(YADE scene at fast, LAMMPS scene at reference settings) of a paired timing."""
+    if name == "reference":
+        return (load_scene(speed_error.REFERENCE_FAST).with_overrides({"seed": seed}),
+                load_scene(speed_error.REFERENCE).with_overrides({"seed": seed}))
+    return scene_of(name, "fast", seed), scene_of(name, "reference", seed)
+
+
+def timed_run(engine, scene, folder):
+    """One ``speed_error.run_one`` of ``scene`` in a fresh subprocess; returns its record with
+    ``whole_process_cpu_s``: user + system CPU of the process and everything it waited for
+    (lmp), Python's start and imports included (``resource.getrusage(RUSAGE_CHILDREN)``)."""
+    import resource
+    import shutil
+    import subprocess
+
+    from yadelib.config import save_scene
+
+    shutil.rmtree(folder, ignore_errors=True)
+    os.makedirs(os.path.dirname(folder), exist_ok=True)
+    scene_path, out_json = folder + ".toml", folder + ".json"
+    save_scene(scene, scene_path)
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    proc = subprocess.run([speed_error.PY, speed_error.__file__, "--run-one", engine, scene_path, out_json, "paired"],
+                          capture_output=True, text=True)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if proc.returncode != 0 or not os.path.exists(out_json):
+        raise RuntimeError(f"{engine} run of {scene.name} failed: {(proc.stderr or proc.stdout)[-500:]}")
+    rec = json.load(open(out_json))
+    rec["whole_process_cpu_s"] = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return rec
+
+
+def paired_timing(names, repeats, out=CACHE, log=print):
+    """YADE at fast and LAMMPS at reference settings run in turn (Y L Y L ...), ``repeats``
+    pairs per scene, seed 1, one thread each: the ratio of each pair, so that a change in the
+    shared machine's load between the two runs of the validation does not enter it.  Writes
+    ``paired.json`` (every pair's records; a scene timed again replaces its entry)."""
+    path = os.path.join(out, "paired.json")
+    done = json.load(open(path)) if os.path.exists(path) else {}
+    for name in names:
+        yscene, lscene = paired_scenes(name)
+        pairs = []
+        for k in range(repeats):
+            y = timed_run("yade", yscene, os.path.join(out, "paired", f"{name}-yade"))
+            lam = timed_run("lammps", lscene, os.path.join(out, "paired", f"{name}-lammps"))
+            keep = ("process_cpu_time_s", "whole_process_cpu_s", "cpu_time_s", "particle_steps", "steps",
+                    "packing_fraction", "coordination_number", "status")
+            pairs.append({"yade": {k_: y.get(k_) for k_ in keep}, "lammps": {k_: lam.get(k_) for k_ in keep},
+                          "load": os.getloadavg()[0]})
+            log(f"{_dt.datetime.now():%H:%M:%S} paired {name} {k + 1}/{repeats}: YADE fast "
+                f"{y['process_cpu_time_s']:.2f} s, LAMMPS {lam['process_cpu_time_s']:.2f} s "
+                f"(ratio {y['process_cpu_time_s'] / lam['process_cpu_time_s']:.3f}; whole processes "
+                f"{y['whole_process_cpu_s']:.2f} / {lam['whole_process_cpu_s']:.2f} s)")
+        done[name] = {"pairs": pairs, "date": f"{_dt.datetime.utcnow():%Y-%m-%d %H:%M} UTC"}
+        atomic_write(path, json.dumps(done, indent=1))
+    return done
+
+
+def paired_rows(out=CACHE):
+    """Per scene: the medians of the pairs' CPU (to the analysed bed, and whole processes) and
+    of their ratios, the particle-steps and CPU of each engine's deposition."""
+    path = os.path.join(out, "paired.json")
+    if not os.path.exists(path):
+        return []
+    done = json.load(open(path))
+    rows = []
+    for name in PAIRED_SCENES:
+        if name not in done:
+            continue
+        ps = [p for p in done[name]["pairs"] if p["yade"]["status"] == p["lammps"]["status"] == "settled"]
+        if not ps:
+            continue
+        med = lambda f: float(np.median([f(p) for p in ps]))  # noqa: E731
+        rows.append({
+            "scene": name, "pairs": len(ps),
+            "yade_cpu": med(lambda p: p["yade"]["process_cpu_time_s"]),
+            "lammps_cpu": med(lambda p: p["lammps"]["process_cpu_time_s"]),
+            "ratio": med(lambda p: p["yade"]["process_cpu_time_s"] / p["lammps"]["process_cpu_time_s"]),
+            "ratio_min": min(p["yade"]["process_cpu_time_s"] / p["lammps"]["process_cpu_time_s"] for p in ps),
+            "ratio_max": max(p["yade"]["process_cpu_time_s"] / p["lammps"]["process_cpu_time_s"] for p in ps),
+            "whole_ratio": med(lambda p: p["yade"]["whole_process_cpu_s"] / p["lammps"]["whole_process_cpu_s"]),
+            "yade_deposition_cpu": med(lambda p: p["yade"]["cpu_time_s"]),
+            "lammps_deposition_cpu": med(lambda p: p["lammps"]["cpu_time_s"]),
+            "yade_particle_steps": med(lambda p: p["yade"]["particle_steps"]),
+            "lammps_particle_steps": med(lambda p: p["lammps"]["particle_steps"]),
+            "date": done[name]["date"],
+        })
+    for r in rows:
+        # the arithmetic: step reduction x engine-only cost ratio + the fixed overheads
+        r["step_ratio"] = r["yade_particle_steps"] / r["lammps_particle_steps"]
+        r["engine_cost_ratio"] = (r["yade_deposition_cpu"] / r["yade_particle_steps"]) / (
+            r["lammps_deposition_cpu"] / r["lammps_particle_steps"])
+        r["deposition_ratio"] = r["yade_deposition_cpu"] / r["lammps_cpu"]
+        r["overhead_yade"] = r["yade_cpu"] - r["yade_deposition_cpu"]
+        r["overhead_lammps"] = r["lammps_cpu"] - r["lammps_deposition_cpu"]
+    return rows
+
+
+def paired_table(rows) -> list:
+    out = ["| scene | pairs | CPU to analysed bed: YADE fast / LAMMPS reference [s] | ratio, median (min-max) | "
+           "ratio, whole processes | particle-steps YADE / LAMMPS | CPU per particle-step YADE / LAMMPS | "
+           "deposition only: YADE / LAMMPS' whole | fixed CPU outside the deposition: YADE / LAMMPS [s] |",
+           "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        out.append(f"| `{r['scene']}` | {r['pairs']} | {r['yade_cpu']:.2f} / {r['lammps_cpu']:.2f} | "
+                   f"**{r['ratio']:.2f}** ({r['ratio_min']:.2f}-{r['ratio_max']:.2f}) | {r['whole_ratio']:.2f} | "
+                   f"{r['step_ratio']:.3f} | {r['engine_cost_ratio']:.1f} | {r['deposition_ratio']:.2f} | "
+                   f"{r['overhead_yade']:.2f} / {r['overhead_lammps']:.2f} |")
+    return out
 
 
 def dataclass_dict(st):
@@ -338,15 +498,24 @@ def main():
     ap.add_argument("--report", action="store_true", help="only write the report from the cache")
     ap.add_argument("--until", default=None, help="HH:MM: start no new run after this time")
     ap.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS))
+    ap.add_argument("--paired", type=int, default=0, metavar="N",
+                    help="only time N pairs (YADE fast, LAMMPS reference; seed 1) of each --paired-scenes scene")
+    ap.add_argument("--paired-scenes", nargs="+", default=list(PAIRED_SCENES), choices=PAIRED_SCENES)
     a = ap.parse_args()
+    if a.paired:
+        paired_timing(a.paired_scenes, a.paired, a.out, log=lambda m: print(m, flush=True))
+        make_report(a.out, seeds=SEEDS)
+        return
     if not a.report:
         stop = None
         if a.until:
             hh, mm = map(int, a.until.split(":"))
             stop = _dt.datetime.now().replace(hour=hh, minute=mm, second=0)
         for engine, name, setting, seed, scene in jobs(a.seeds):
-            if os.path.exists(speed_error.cache_path(engine, scene, a.out)):
+            if os.path.exists(record_path(engine, name, setting, seed, scene, a.out)):
                 continue
+            if engine == "yade" and runs_as_reference(name, setting, seed):
+                scene, setting = scene_of(name, "reference", seed), "reference"  # the one run both settings use
             if stop and _dt.datetime.now() > stop:
                 print(f"--until {a.until}: not starting {engine} {name} {setting} seed {seed}", flush=True)
                 continue
