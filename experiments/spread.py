@@ -11,6 +11,12 @@ accounting: particles in = on the plate + in front of the tool + collected past 
 OUT/report.html and OUT/vtk/ (VTK series of the pass: pass-spheres-NNNNNNNN.vtk, pass-facets-NNNNNNNN.vtk, the last frame with the tool at its end).
 OUT is checked, created and locked before anything runs; a finished result is never overwritten.
 
+With recoater.layers = N > 1 the run spreads N layers (yadelib.recoater.spread_layers: before each pass
+after the first the platform is lowered by recoater.layer_thickness and a new supply dosed): each
+layer's bed.npz (the stack after its pass), supply.npz, layer.json, report.html and vtk/ in
+OUT/layer_KK/; OUT/layer.json is the last layer's record with "layers", every layer's record; OUT/bed.npz
+and OUT/report.html the last stack.  Such a run is not checkpointed yet (--checkpoint-every exits 2).
+
 --checkpoint-every S: a checkpoint every S s of wall time, through the supply, the traverse and the
 settling; --resume goes on from the last one with the same --scene and --set (a difference is
 refused, naming the fields), bit for bit as the checkpointed run would have gone on (yadelib.recoater,
@@ -41,6 +47,9 @@ def runnable(checkpointed=False):
 
         recoater.check_runnable(scene)
         deposition.check_scene_runnable(scene, checkpointed=checkpointed)
+        if checkpointed and scene.recoater.layers > 1:
+            raise deposition.OptionError("--checkpoint-every", "given", f"a run of recoater.layers = "
+                                         f"{scene.recoater.layers} is not checkpointed yet: leave it out")
 
     return check
 
@@ -53,8 +62,9 @@ def measure_layer(bed, scene, run, pass_):
     la = layer_analysis(bed, plate_height=scene.plate_height, gap=scene.recoater.gap, x_range=layer_window(scene),
                         supply_radii=run.radii)
     record = dict(la.metrics)
-    record.update(pass_.accounting(run))
-    rec = pass_.record(run)
+    # the pass's record as the bed was saved (a later layer's pass changes the simulation afterwards)
+    rec = bed.provenance["extra"]["stages"][0]
+    record.update({k: v for k, v in rec.items() if k.startswith("particles_") or k in ("conserved", "lower_layers_collected")})
     p = bed.provenance
     record.update({"status": bed.status, "engine": "yade", "phase": rec["phase"], "tool": rec["tool"], "plate": rec["plate"], "supply": rec["supply"],
                    "tool_work_j": rec["work_j"], "traverse_simulated_s": rec["traverse_simulated_s"],
@@ -96,6 +106,14 @@ def main(argv=None):
     except (ConfigError, OutputFolderError, deposition.ResumeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    if scene.recoater.layers > 1:
+        if args.resume:
+            print(f"error: --resume: a run of recoater.layers = {scene.recoater.layers} is not checkpointed yet",
+                  file=sys.stderr)
+            return 2
+        status = spread_many(scene, args.out, vtk=not args.no_vtk)
+        lock.release()
+        return status
     from yadelib.recoater import spreading_run
 
     try:
@@ -119,13 +137,55 @@ def main(argv=None):
     return EXIT[bed.status]
 
 
-def write_report(out, bed, la):
+def spread_many(scene, out, vtk=True):
+    """recoater.layers passes (yadelib.recoater.spread_layers): each layer's layer.json and report.html in
+    OUT/layer_KK/ beside its bed.npz (the stack after that pass) and supply.npz, measured as the stack
+    between the plate and its surface with the nominal thickness gap + (k - 1) T, plus the layer's own
+    spheres (``own_*``: their mass per area, their solid volume over T x the window's area, their coverage);
+    OUT/layer.json: the last layer's record with ``layers``, every layer's; OUT/report.html the last
+    stack's page; OUT/bed.npz the last stack.  The exit status of the last layer run."""
+    from analysis.spreading import layer_metrics
+    from yadelib import deposition
+    from yadelib.recoater import layer_scene, layer_thickness, spread_layers
+    from yadelib.spreading import layer_window
+
+    try:
+        results = spread_layers(scene, out, vtk=vtk)
+    except deposition.UnstableRun as exc:
+        print(f"UNSTABLE: {exc}\n(state so far saved in the layer's folder under {out})", file=sys.stderr)
+        return 4
+    thickness = layer_thickness(scene)
+    records = []
+    for k, (bed, run, pass_) in enumerate(results):
+        ls = layer_scene(scene, k)
+        sub = os.path.join(out, f"layer_{k + 1:02d}")
+        record, la = measure_layer(bed, ls, run, pass_)
+        own = layer_metrics(bed.subset(bed.layers == k), plate_height=ls.plate_height, gap=thickness,
+                            x_range=layer_window(ls))
+        record.update({"layer": k + 1, "platform_lowered_m": k * thickness, "own_mass_per_area": own["mass_per_area"],
+                       "own_gap_packing_fraction": own["gap_packing_fraction"], "own_coverage": own["coverage"],
+                       "own_particles_in_window": own["n_particles_in_window"]})
+        write_layer_json(sub, record)
+        write_report(sub, bed, la)
+        records.append(record)
+    top = dict(records[-1])
+    top.update({"n_layers": scene.recoater.layers, "layers_run": len(records), "layer_thickness_m": thickness,
+                "layers": records})
+    write_layer_json(out, top)
+    write_report(out, results[-1][0], la, before_dir=os.path.join(out, f"layer_{len(results):02d}"))
+    print(json.dumps([{k: r.get(k) for k in ("layer", "status", "layer_packing_fraction", "coverage", "surface_rq",
+                                             "mass_per_area", "own_mass_per_area", "particles_in", "particles_on_plate",
+                                             "particles_past_edge")} for r in records], indent=1))
+    return EXIT[results[-1][0].status]
+
+
+def write_report(out, bed, la, before_dir=None):
     """OUT/report.html of the layer (analysis.spreading.write_layer_report), the settled supply as "before"."""
     from yadelib.bed import Bed
 
     from analysis.spreading import write_layer_report
 
-    supply = os.path.join(out, "supply.npz")
+    supply = os.path.join(before_dir or out, "supply.npz")
     before = Bed.load(supply) if os.path.exists(supply) else None
     scene = bed.scene
     return write_layer_report(out, bed, la.metrics, la.maps, before=before,

@@ -1,7 +1,8 @@
 """The recoater pass (YADE): particles are conserved through a pass, a gap below the smallest sphere lets
 nothing under the blade, a tool over an empty plate or above a heap touches nothing and does no work,
 a roller spreads too, the layer's mass per area stays below gap x rho x 0.74,
-and a pass killed mid-traverse and resumed ends with the layer of the run not killed, bit for bit.
+a pass killed mid-traverse and resumed ends with the layer of the run not killed, bit for bit, and two
+layers (the platform lowered between the passes) are each accounted for.
 Tiny scenes (60 spheres in a 150 um wide periodic strip), seconds each."""
 import os
 import subprocess
@@ -255,3 +256,47 @@ def vtk_points(path):
     k = words.index("POINTS")
     n = int(words[k + 1])
     return np.array(words[k + 3:k + 3 + 3 * n], float).reshape(n, 3)
+
+
+def test_two_layers_lower_the_platform_and_spread_again_each_accounted_for(tmp_path):
+    """recoater.layers = 2 through spread.py: the second pass runs its tool T higher over the first
+    layer, with a new supply of 60 particles (layer 1, ids 60-119); each pass conserves its own particles;
+    the spheres of the first layer the second pass pushes off are counted; the stack stays below each
+    pass's tool and within (gap + T) x rho x 0.74 per area; layer.json holds one record per layer."""
+    import json
+
+    from yadelib.bed import Bed
+
+    out = tmp_path / "two"
+    thickness, gap = 80e-6, load_scene(SPREAD_SMALL).recoater.gap
+    more = {"recoater.layers": 2, "recoater.layer_thickness": thickness, "stopping.max_time": 0.1}
+    sets = [f"--set={k}={v!r}" for k, v in {**TINY, **more}.items()]
+    cmd = ["/usr/bin/python3", os.path.join(ROOT, "experiments", "spread.py"), "--scene", SPREAD_SMALL, "--out", str(out),
+           "--no-vtk", *sets]
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    refused = subprocess.run(cmd[:-len(sets)] + sets + ["--checkpoint-every", "60"], env=env, capture_output=True,
+                             text=True, timeout=120, cwd=ROOT)
+    assert refused.returncode == 2 and "recoater.layers" in refused.stderr and "Traceback" not in refused.stderr
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert proc.returncode in (0, 3), proc.stderr[-3000:]
+    layers = json.loads((out / "layer.json").read_text())["layers"]
+    assert [r["layer"] for r in layers] == [1, 2] and layers[1]["gap"] == pytest.approx(gap + thickness)
+    beds = [Bed.load(out / f"layer_{k:02d}" / "bed.npz") for k in (1, 2)]
+    assert np.array_equal(Bed.load(out / "bed.npz").positions, beds[1].positions)
+    rho = load_scene(SPREAD_SMALL).materials["PA12_soft"].density
+    for k, (record, bed) in enumerate(zip(layers, beds)):
+        assert record["particles_in"] == 60 == (record["particles_on_plate"] + record["particles_in_front"]
+                                                + record["particles_past_edge"])
+        assert record["phase"] == "done" and record["tool"]["gap"] == pytest.approx(gap + k * thickness)
+        # the stack the pass leaves in the window: below its tool's lowest point, and at most close-packed
+        x = np.mod(bed.positions[:, 0], bed.box_lengths[0])
+        inside = (x >= record["layer_x_range_m"][0]) & (x < record["layer_x_range_m"][1])
+        assert np.max(bed.positions[inside, 2] + bed.radii[inside]) <= gap + k * thickness + 0.05 * 35e-6
+        assert 0 < record["mass_per_area"] <= (gap + k * thickness) * rho * 0.74
+    assert layers[1]["tool_work_j"] > 0  # the second tool met its supply
+    first, second = beds
+    assert set(first.particle_ids) <= set(range(60)) and set(second.particle_ids[second.layers == 1]) <= set(range(60, 120))
+    assert set(second.particle_ids[second.layers == 0]) <= set(first.particle_ids)  # none of layer 0 is made anew
+    # the first layer's spheres after the second pass: those left by the first, less those the second pushed off
+    assert np.sum(second.layers == 0) == layers[0]["particles_on_plate"] - layers[1]["lower_layers_collected"]
+    assert np.sum(second.layers == 1) == layers[1]["particles_on_plate"] + layers[1]["particles_in_front"]

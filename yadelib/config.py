@@ -358,7 +358,9 @@ class Recoater:
     (0: up to box.height less the largest diameter) whose lower leading edge is rounded with ``edge_radius`` [m] (0:
     a sharp edge); ``roller``, a cylinder of ``radius`` [m] along y turning at
     ``angular_speed`` [rad/s], counter-rotating (its lowest line moves along +x, against
-    rolling)."""
+    rolling).  Several layers: ``layers`` N >= 1 passes; before each pass after the first the
+    platform is lowered by ``layer_thickness`` T [m] (0: the gap) -- run as the tool and a new
+    supply raised by T over the spread layers (``yadelib.recoater.spread_layers``)."""
 
     kind: str
     speed: float
@@ -370,6 +372,8 @@ class Recoater:
     height: float = 0.0
     radius: float = 0.0
     angular_speed: float = 0.0
+    layers: int = field(default=1, metadata=ADDED_LATER)
+    layer_thickness: float = field(default=0.0, metadata=ADDED_LATER)
 
     @property
     def half_width(self) -> float:
@@ -901,6 +905,12 @@ def _spreading(data: dict, box: Box, insertion: Insertion, powder: Powder) -> tu
         raise ConfigError("recoater.gap", gap, "must be > 0 [m] (the layer thickness: the tool's lowest point above "
                                                "the plate; at 0 or below it would cut into the plate)")
     x_start, x_end = _number("recoater.x_start", r["x_start"]), _number("recoater.x_end", r["x_end"])
+    n_layers = _positive("recoater.layers", r.get("layers", 1), integer=True)
+    layer_thickness = _number("recoater.layer_thickness", r.get("layer_thickness", 0.0))
+    if layer_thickness < 0:
+        raise ConfigError("recoater.layer_thickness", layer_thickness, "must be >= 0 [m] (how far the platform is "
+                                                                       "lowered before each later layer; 0: the gap)")
+    many = {"layers": n_layers, "layer_thickness": layer_thickness}
     if kind == "blade":
         if "thickness" not in r:
             raise ConfigError("recoater.thickness", None, "required with recoater.kind = 'blade' [m]")
@@ -913,7 +923,7 @@ def _spreading(data: dict, box: Box, insertion: Insertion, powder: Powder) -> tu
             raise ConfigError("recoater.height", height, "must be >= 0 [m] (0: up to box.height less the largest "
                                                          "diameter)")
         recoater = Recoater(kind=kind, speed=speed, gap=gap, x_start=x_start, x_end=x_end, thickness=thickness,
-                            edge_radius=edge, height=height)
+                            edge_radius=edge, height=height, **many)
     else:
         for key in ("radius", "angular_speed"):
             if key not in r:
@@ -924,7 +934,7 @@ def _spreading(data: dict, box: Box, insertion: Insertion, powder: Powder) -> tu
             raise ConfigError("recoater.angular_speed", omega, "must be >= 0 [rad/s] (the roller counter-rotates: "
                                                                "its lowest line moves along +x)")
         recoater = Recoater(kind=kind, speed=speed, gap=gap, x_start=x_start, x_end=x_end, radius=radius,
-                            angular_speed=omega)
+                            angular_speed=omega, **many)
     if box.kind != "periodic":
         raise ConfigError("box.kind", box.kind, "must be 'periodic' with a [recoater]: the width (y) is periodic and "
                                                 "the spreading direction (x) open, ending in the collector")
@@ -989,6 +999,18 @@ def _spreading(data: dict, box: Box, insertion: Insertion, powder: Powder) -> tu
         raise ConfigError("recoater.height", recoater.height, f"must keep the blade below box.height = {box.height} m")
     if kind == "roller" and plate_top + gap + 2 * recoater.radius > box.height:
         raise ConfigError("recoater.radius", recoater.radius, f"must keep the roller below box.height = {box.height} m")
+    if n_layers > 1:
+        if pkind == "bed":
+            raise ConfigError("recoater.layers", n_layers, "must be 1 with plate.kind = 'bed'")
+        rise = (n_layers - 1) * (layer_thickness or gap)  # the last layer's supply and tool, above the first's
+        if insertion.z_top + rise > box.height - 2 * d_max:
+            raise ConfigError("recoater.layers", n_layers, f"leaves the last layer's supply (insertion.z_top + "
+                                                           f"{n_layers - 1} x the layer thickness = "
+                                                           f"{insertion.z_top + rise:.4g} m) above box.height - 2 x the "
+                                                           f"largest diameter ({box.height - 2 * d_max:.4g} m)")
+        top = plate_top + gap + rise + (2 * recoater.radius if kind == "roller" else recoater.height)
+        if top > box.height:
+            raise ConfigError("recoater.layers", n_layers, f"lifts the last layer's tool above box.height = {box.height} m")
     return plate, supply, recoater
 
 

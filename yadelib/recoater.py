@@ -41,6 +41,11 @@ without them went below 1e-3), before retired bodies were moved out of the colli
 (``engine.retire_bodies``); with that, its supply settles with the reloads too
 (reports/spreading/yade_small.md).
 
+Several layers.  ``spread_layers`` runs recoater.layers passes on one simulation: before each pass
+after the first the platform is lowered by the layer thickness, run as the tool and a new supply
+raised over the layers below (``layer_scene``); each pass's accounting counts its own layer's
+particles, and the spheres of the layers below it pushes off (``lower_layers_collected``).
+
 Plate.  ``smooth``: the floor.  ``rough``: a square layer of fixed spheres of the wall
 material (``geometry.square_layer``), not particles of the bed.
 """
@@ -72,8 +77,12 @@ class RecoaterPass(Stage):
     over the traverse; ``supply_path``: where the settled supply is saved as a bed (``.npz``)
     when the traverse starts; ``progress_every`` [s of wall time] between progress lines."""
 
-    def __init__(self, scene, vtk_dir=None, vtk_frames=40, supply_path=None, progress_every=5.0):
+    def __init__(self, scene, vtk_dir=None, vtk_frames=40, supply_path=None, progress_every=5.0, layer=0,
+                 column_base=0.0):
         self.scene, self.tool, self.plate, self.supply = scene, scene.recoater, scene.plate, scene.supply
+        # the layer spread (0 the first; a later one spreads over the layers below, spread_layers) and the
+        # lowest height [m] a dosing column's walls stand on (see _column_base)
+        self.layer, self.column_base = int(layer), float(column_base)
         self.vtk_dir, self.vtk_frames, self.supply_path, self.progress_every = vtk_dir, vtk_frames, supply_path, progress_every
         self.phase = SUPPLY
         self.quiet = 0
@@ -119,7 +128,9 @@ class RecoaterPass(Stage):
 
         O, box = engine.O, self.scene.box
         mat = run.ys.material_ids[box.wall_material]
-        if self.plate.kind == "rough":
+        if self.layer > 0:  # the pass below left its (dead) engines: this pass's go by the same labels
+            O.engines = [e for e in O.engines if e.label not in (MOTION_LABEL, ACCOUNT_LABEL)]
+        if self.plate.kind == "rough" and self.layer == 0:
             d = self.plate.sphere_diameter
             bodies = [utils.sphere(tuple(p), d / 2, fixed=True, material=mat)
                       for p in geometry.square_layer(self.plate.length_x, box.length_y, d)]
@@ -130,9 +141,20 @@ class RecoaterPass(Stage):
             # getting no contact)
             (back, front), top = spreading.column_walls(self.scene)
             for x in (back[1], front[0]):
+                base = self._column_base(run, x)
                 self.column_ids += self._facets(run, geometry.rectangle_triangles(
-                    (x, 0.0, 0.0), (0.0, 0.0, top), (0.0, box.length_y, 0.0), self._piece_limit()))
+                    (x, 0.0, base), (0.0, 0.0, top - base), (0.0, box.length_y, 0.0), self._piece_limit()))
         self._build_tool(run)
+
+    def _column_base(self, run, x) -> float:
+        """z [m] a dosing column's wall at x [m] stands on: the floor (``column_base``, 0) on the first
+        layer; over the layers below, just above the highest sphere its plane x cuts (it meets none)."""
+        if self.layer == 0 or not run.ys.sphere_ids:
+            return self.column_base
+        pos, _, _, radii, _ = run.ys.sphere_arrays()
+        cut = np.abs(pos[:, 0] - x) < radii
+        d_min = powder_diameter_bounds(self.scene.powder)[0]
+        return max(self.column_base, float(np.max(pos[cut, 2] + radii[cut])) + 1e-3 * d_min if cut.any() else 0.0)
 
     def _piece_limit(self):
         box = self.scene.box
@@ -289,14 +311,23 @@ class RecoaterPass(Stage):
     # ------------------------------------------------------------------ results
     def accounting(self, run) -> dict:
         """``spreading.particle_accounting`` of the run now: particles in = on the plate + in front
-        of the tool + collected past the plate's edges."""
-        pos = run.ys.sphere_arrays()[0] if run.ys.sphere_ids else np.zeros((0, 3))
-        return spreading.particle_accounting(pos[:, 0], self.scene, self.x, run.n_total,
-                                             len(self.collected) - len(self.collected_back), len(self.collected_back))
+        of the tool + collected past the plate's edges, for the particles of this pass's layer (the
+        run's own); ``lower_layers_collected``: spheres of the layers below that left the plate during
+        this pass."""
+        ys = run.ys
+        mine = [k for k, b in enumerate(ys.sphere_ids) if ys.layers.get(b, 0) == self.layer]
+        pos = ys.sphere_arrays()[0][mine] if mine else np.zeros((0, 3))
+        own = range(run.first_particle_id, run.first_particle_id + run.n_total)
+        far = sum(1 for p in self.collected if p in own) - sum(1 for p in self.collected_back if p in own)
+        back = sum(1 for p in self.collected_back if p in own)
+        out = spreading.particle_accounting(pos[:, 0], self.scene, self.x, run.n_total, far, back)
+        if self.layer > 0:
+            out["lower_layers_collected"] = sum(1 for p in self.collected if p not in own)
+        return out
 
     def record(self, run) -> dict:
         """What a bed's provenance keeps of the pass."""
-        return {"stage": "recoater", "tool": self.scene.to_dict()["recoater"], "plate": self.scene.to_dict()["plate"],
+        return {"stage": "recoater", "layer": self.layer, "tool": self.scene.to_dict()["recoater"], "plate": self.scene.to_dict()["plate"],
                 "supply": self.scene.to_dict()["supply"], "phase": self.phase, "travelled_m": self.travelled,
                 "tool_x_m": self.x, "work_j": self.total_work, "traverse_simulated_s": (self.traverse_duration or (None,))[0],
                 "traverse_wall_s": (self.traverse_duration or (None, None))[1], **self.accounting(run)}
@@ -359,6 +390,61 @@ def spreading_run(scene, out_dir=None, *, vtk=True, progress=True, log=None, lim
                                 checkpoint_every=checkpoint_every)
     pass_.prepare(run)
     return run, pass_
+
+
+def layer_thickness(scene) -> float:
+    """How far [m] the platform is lowered before each layer after the first: recoater.layer_thickness,
+    or the gap when it is 0."""
+    return scene.recoater.layer_thickness or scene.recoater.gap
+
+
+def layer_scene(scene, k):
+    """The scene of layer ``k`` (0 the first) of a run of recoater.layers: the platform lowered by k
+    layer thicknesses T, run as the tool (its gap) and the supply's insertion volume raised by k T
+    over the layers below (gravity, plate and collector are the same); a single layer."""
+    if k == 0 and scene.recoater.layers == 1:
+        return scene
+    rise = k * layer_thickness(scene)
+    return scene.with_overrides({"recoater.gap": scene.recoater.gap + rise, "recoater.layers": 1,
+                                 "recoater.layer_thickness": 0.0,
+                                 "insertion.z_bottom": scene.insertion.z_bottom + rise,
+                                 "insertion.z_top": scene.insertion.z_top + rise})
+
+
+def spread_layers(scene, out_dir=None, *, vtk=True, progress=True, log=None, limits=None):
+    """Spread recoater.layers layers of ``scene`` in YADE, one pass each: [(bed, run, pass), ...], a
+    layer's bed the whole stack after its pass.  Layer k (from 0) runs ``layer_scene(scene, k)`` on the
+    simulation as the pass below left it (its spheres, their contacts, the plate): the tool below is
+    taken out (``engine.retire_bodies``), a new one stands at x_start k T higher, a new supply (the
+    scene's insertion, k T higher; its particles have layer = k and persistent ids after those below)
+    is poured in front of it and settled -- a dosing column's walls standing just above the highest
+    sphere of the layers below that their planes cut -- and spread.  A
+    layer that does not settle ends the run there.  With ``out_dir``: each layer's files in
+    out_dir/layer_KK/ (K from 1: bed.npz, supply.npz, vtk/), the last stack also as out_dir/bed.npz."""
+    from . import deposition
+
+    check_runnable(scene)
+    results, ys, first, below = [], None, 0, None
+    for k in range(scene.recoater.layers):
+        ls = layer_scene(scene, k)
+        sub = os.path.join(out_dir, f"layer_{k + 1:02d}") if out_dir else None
+        pass_ = RecoaterPass(ls, vtk_dir=os.path.join(sub, "vtk") if sub and vtk else None,
+                             supply_path=os.path.join(sub, "supply.npz") if sub else None, layer=k,
+                             column_base=ls.plate_height)
+        run = deposition.Deposition(ls, sub, ys=ys, layer=k, first_particle_id=first, stages=[pass_],
+                                    progress=progress, log=log, limits=limits)
+        if below is not None:
+            run.engine.retire_bodies(below.tool_ids)
+            pass_.plate_ids = below.plate_ids
+        pass_.prepare(run)
+        bed = run.run()
+        results.append((bed, run, pass_))
+        if bed.status != deposition.SETTLED:
+            break
+        ys, first, below = run.ys, first + run.n_total, pass_
+    if out_dir:
+        results[-1][0].save(os.path.join(out_dir, "bed.npz"))
+    return results
 
 
 def spread_layer(scene, out_dir=None, *, vtk=True, progress=True, log=None, limits=None, round_trips=None,
