@@ -11,6 +11,9 @@ accounting: particles in = on the plate + in front of the tool + collected past 
 OUT/report.html and OUT/vtk/ (VTK series of the pass: pass-spheres-NNNNNNNN.vtk, pass-facets-NNNNNNNN.vtk, the last frame with the tool at its end).
 OUT is checked, created and locked before anything runs; a finished result is never overwritten.
 
+With plate.kind = "bed" the plate is a powder bed deposited and levelled first (yadelib.recoater.
+deposit_bed_plate: OUT/bed_plate.npz as deposited, OUT/bed_plate_levelled.npz, OUT/bed_plate/ its run);
+not checkpointed yet (--checkpoint-every exits 2).
 With recoater.layers = N > 1 the run spreads N layers (yadelib.recoater.spread_layers: before each pass
 after the first the platform is lowered by recoater.layer_thickness and a new supply dosed): each
 layer's bed.npz (the stack after its pass), supply.npz, layer.json, report.html and vtk/ in
@@ -45,8 +48,10 @@ def runnable(checkpointed=False):
     def check(scene):
         from yadelib import deposition, recoater
 
-        recoater.check_runnable(scene)
+        recoater.check_runnable(scene, checkpointed)
         deposition.check_scene_runnable(scene, checkpointed=checkpointed)
+        if scene.plate.kind == "bed":
+            deposition.check_scene_runnable(recoater.bed_plate_scene(scene))
         if checkpointed and scene.recoater.layers > 1:
             raise deposition.OptionError("--checkpoint-every", "given", f"a run of recoater.layers = "
                                          f"{scene.recoater.layers} is not checkpointed yet: leave it out")

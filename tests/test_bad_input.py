@@ -139,11 +139,11 @@ def test_spread_refuses_a_bad_scene_file(tmp_path, case):
     assert not out.exists()
 
 
-def test_spread_refuses_a_scene_without_a_recoater_and_a_bed_plate(tmp_path):
+def test_spread_refuses_a_scene_without_a_recoater_and_a_checkpointed_bed_plate(tmp_path):
     out = tmp_path / "out"
     assert_refused(run("spread.py", "--scene", REFERENCE_SCENE, "--out", out), "'recoater'")
     assert_refused(run("spread.py", "--scene", SPREAD_SMALL, "--out", out, "--set", "plate.kind=\"bed\"",
-                       "--set", "plate.bed_height=200e-6"), "plate.kind")
+                       "--set", "plate.bed_height=200e-6", "--checkpoint-every", "60"), "plate.kind")
     assert not out.exists()
 
 

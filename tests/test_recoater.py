@@ -300,3 +300,29 @@ def test_two_layers_lower_the_platform_and_spread_again_each_accounted_for(tmp_p
     # the first layer's spheres after the second pass: those left by the first, less those the second pushed off
     assert np.sum(second.layers == 0) == layers[0]["particles_on_plate"] - layers[1]["lower_layers_collected"]
     assert np.sum(second.layers == 1) == layers[1]["particles_on_plate"] + layers[1]["particles_in_front"]
+
+
+def test_a_bed_plate_is_deposited_levelled_and_spread_over_with_its_particles_counted(tmp_path):
+    """plate.kind = "bed": the scene's powder poured into a build chamber over the plate and levelled so
+    that no sphere reaches above bed_height; the supply is then spread over it: the spread layer
+    (layer 1) is accounted for on its own and the bed's spheres (layer 0) the pass pushes off are counted."""
+    from yadelib.bed import Bed
+
+    height = 140e-6
+    scene = tiny(**{"plate.kind": "bed", "plate.bed_height": height, "insertion.z_bottom": 400e-6,
+                    "insertion.z_top": 700e-6, "stopping.max_time": 0.1})
+    assert scene.plate_height == height
+    bed, run, pass_ = spread(scene, tmp_path)
+    made = pass_.bed_plate
+    levelled = Bed.load(str(tmp_path / "bed_plate_levelled.npz"))
+    assert made["deposition_status"] == "settled" and made["n_deposited"] > made["n_bed"] == levelled.n > 40
+    assert np.all(levelled.positions[:, 2] + levelled.radii <= height)  # levelled: nothing above bed_height
+    x = np.mod(levelled.positions[:, 0], levelled.box_lengths[0])
+    assert np.all((x > 0) & (x < scene.plate.length_x))  # the bed lies over the plate, held by the chamber
+    assert pass_.done(run) and pass_.bottom == pytest.approx(height + scene.recoater.gap)
+    acc = pass_.accounting(run)
+    assert acc["particles_in"] == 60 == acc["particles_on_plate"] + acc["particles_in_front"] + acc["particles_past_edge"]
+    assert acc["particles_on_plate"] > 0 and pass_.work(run) > 0
+    assert np.sum(bed.layers == 1) == acc["particles_on_plate"] + acc["particles_in_front"]
+    assert np.sum(bed.layers == 0) == levelled.n - acc["lower_layers_collected"]
+    assert bed.provenance["extra"]["stages"][0]["bed_plate"] == made

@@ -47,7 +47,9 @@ raised over the layers below (``layer_scene``); each pass's accounting counts it
 particles, and the spheres of the layers below it pushes off (``lower_layers_collected``).
 
 Plate.  ``smooth``: the floor.  ``rough``: a square layer of fixed spheres of the wall
-material (``geometry.square_layer``), not particles of the bed.
+material (``geometry.square_layer``), not particles of the bed.  ``bed``: a powder bed of the
+scene's powder deposited in a build chamber over the plate and levelled (``deposit_bed_plate``),
+its particles layer 0 and the spread layer's 1.
 """
 from __future__ import annotations
 
@@ -83,6 +85,7 @@ class RecoaterPass(Stage):
         # the layer spread (0 the first; a later one spreads over the layers below, spread_layers) and the
         # lowest height [m] a dosing column's walls stand on (see _column_base)
         self.layer, self.column_base = int(layer), float(column_base)
+        self.bed_plate = None  # what deposit_bed_plate did, for a bed plate
         self.vtk_dir, self.vtk_frames, self.supply_path, self.progress_every = vtk_dir, vtk_frames, supply_path, progress_every
         self.phase = SUPPLY
         self.quiet = 0
@@ -327,7 +330,8 @@ class RecoaterPass(Stage):
 
     def record(self, run) -> dict:
         """What a bed's provenance keeps of the pass."""
-        return {"stage": "recoater", "layer": self.layer, "tool": self.scene.to_dict()["recoater"], "plate": self.scene.to_dict()["plate"],
+        extra = {"bed_plate": self.bed_plate} if self.bed_plate else {}
+        return {**extra, "stage": "recoater", "layer": self.layer, "tool": self.scene.to_dict()["recoater"], "plate": self.scene.to_dict()["plate"],
                 "supply": self.scene.to_dict()["supply"], "phase": self.phase, "travelled_m": self.travelled,
                 "tool_x_m": self.x, "work_j": self.total_work, "traverse_simulated_s": (self.traverse_duration or (None,))[0],
                 "traverse_wall_s": (self.traverse_duration or (None, None))[1], **self.accounting(run)}
@@ -358,14 +362,103 @@ class RecoaterPass(Stage):
             _ACTIVE["pass"] = self  # the PyRunner restored with YADE's file calls _step()
 
 
-def check_runnable(scene):
+def check_runnable(scene, checkpointed=False):
     """Refuse (ConfigError naming the field) what the YADE pass cannot run yet."""
     from .config import ConfigError
 
     if scene.recoater is None:
         raise ConfigError("recoater", None, "a spreading run needs a [recoater] section")
-    if scene.plate.kind == "bed":
-        raise ConfigError("plate.kind", "bed", "is not yet run by the YADE pass: use 'smooth' or 'rough'")
+    if scene.plate.kind == "bed" and checkpointed:
+        raise ConfigError("plate.kind", "bed", "is not checkpointed yet: leave out --checkpoint-every, or use a "
+                                               "'smooth' or 'rough' plate")
+
+
+def bed_plate_scene(scene):
+    """The deposition that makes a ``plate.kind = "bed"`` plate: the scene's powder and insertion
+    rules, without its spreading sections, poured over the plate (x in [0, plate.length_x], the whole
+    width), N = plate area x (bed_height + d_max) x insertion.assumed_packing_fraction / the mean
+    particle volume, from above the bed that many make (insertion.z_bottom, or bed_height + 3 d_max if
+    higher, the insertion's thickness kept)."""
+    import math as _math
+
+    from .config import scene_from_dict
+    from .psd import mixture_mean_particle_volume
+
+    d_max = powder_diameter_bounds(scene.powder)[1]
+    plate, ins = scene.plate, scene.insertion
+    data = scene.to_dict()
+    for key in ("plate", "supply", "recoater"):
+        data.pop(key, None)
+    n = _math.ceil(plate.length_x * scene.box.length_y * (plate.bed_height + d_max) * ins.assumed_packing_fraction
+                   / mixture_mean_particle_volume(scene.powder))
+    z_bottom = max(ins.z_bottom, plate.bed_height + 3 * d_max)
+    data["insertion"].update(x_min=0.0, x_max=plate.length_x, target_kind="particles", target_value=n,
+                             z_bottom=z_bottom, z_top=z_bottom + ins.z_top - ins.z_bottom)
+    data["name"] = f"{scene.name}_bed_plate"
+    return scene_from_dict(data)
+
+
+def _wall(ys, scene, x, z0, z1):
+    """Body ids of fixed facets of the wall material filling the plane x [m] from z0 to z1 [m] across
+    the width (pieces below PERIOD_FRACTION of the period)."""
+    from yade import utils
+
+    from . import engine
+
+    box, mat = scene.box, ys.material_ids[scene.box.wall_material]
+    bodies = []
+    for tri in geometry.rectangle_triangles((x, 0.0, z0), (0.0, 0.0, z1 - z0), (0.0, box.length_y, 0.0),
+                                            PERIOD_FRACTION * np.array([box.length_x, box.length_y, box.height])):
+        b = utils.facet([tuple(map(float, v)) for v in tri], fixed=True, material=mat, wire=True)
+        b.state.mass = engine.WALL_MASS
+        bodies.append(b)
+    return list(engine.O.bodies.append(bodies))
+
+
+def deposit_bed_plate(scene, out_dir=None, *, progress=True, log=None, limits=None):
+    """The powder bed of ``plate.kind = "bed"``: (YadeScene, particles deposited, record).  The
+    scene's powder is poured (``bed_plate_scene``) into a build chamber over the plate -- walls of
+    facets at x = 0 and x = plate.length_x -- and settled; it is levelled by the seed's cut plane
+    (``yadelib.levelling``, method 1) at bed_height - r_max, so that no sphere of it reaches above
+    bed_height (the plate height the tool's gap and the layer's metrics count from), the removed
+    particles erased; the chamber's walls are then cut down to bed_height (the spread powder passes
+    over the far one into the collector).  Its particles have layer = 0; the deposited bed is saved
+    as out_dir/bed_plate.npz, the levelled one as out_dir/bed_plate_levelled.npz."""
+    from . import deposition, threads
+    from .levelling import level
+
+    threads.set_before_import(scene)
+    from . import engine
+
+    plate = scene.plate
+    bed_scene = bed_plate_scene(scene)
+    sub = os.path.join(out_dir, "bed_plate") if out_dir else None
+    ys = engine.YadeScene(scene)  # the spreading scene's engines (facets), its floor
+    walls = []
+    for x in (0.0, plate.length_x):
+        walls += _wall(ys, scene, x, 0.0, bed_scene.insertion.z_top + powder_diameter_bounds(scene.powder)[1])
+    run = deposition.Deposition(bed_scene, sub, ys=ys, layer=0, progress=progress, log=log, limits=limits)
+    deposited = run.run()
+    if deposited.status != deposition.SETTLED:
+        raise deposition.UnstableRun(f"the bed plate did not settle ({deposited.status}: {run.message})")
+    r_max = float(deposited.radii.max())
+    result = level(deposited, plate.bed_height - r_max, method="cut_plane")
+    body_of = {pid: bid for bid, pid in ys.particle_ids.items()}
+    ys.remove_spheres([body_of[int(i)] for i in result.removed_particle_ids])
+    engine.retire_bodies(walls)
+    _wall(ys, scene, 0.0, 0.0, plate.bed_height)
+    _wall(ys, scene, plate.length_x, 0.0, plate.bed_height)
+    levelled = ys.to_bed(status="bed plate")
+    if out_dir:
+        deposited.save(os.path.join(out_dir, "bed_plate.npz"))
+        levelled.save(os.path.join(out_dir, "bed_plate_levelled.npz"))
+    record = {"n_deposited": int(deposited.n), "n_removed_by_levelling": int(result.n_removed),
+              "levelling_plane_m": float(result.plane_height), "n_bed": int(levelled.n),
+              "bed_top_m": float(np.max(levelled.positions[:, 2] + levelled.radii)) if levelled.n else 0.0,
+              "deposition_status": deposited.status}
+    run.log(f"[{scene.name}] bed plate: {deposited.n} deposited, {result.n_removed} levelled off at "
+            f"{result.plane_height * 1e6:.1f} um, {levelled.n} left")
+    return ys, run.n_total, record
 
 
 def spreading_run(scene, out_dir=None, *, vtk=True, progress=True, log=None, limits=None, checkpoint_every=None,
@@ -378,10 +471,18 @@ def spreading_run(scene, out_dir=None, *, vtk=True, progress=True, log=None, lim
     differs from the checkpoint's)."""
     from . import deposition
 
-    check_runnable(scene)
+    check_runnable(scene, checkpointed=bool(checkpoint_every))
     vtk_dir = os.path.join(out_dir, "vtk") if out_dir and vtk else None
     supply = os.path.join(out_dir, "supply.npz") if out_dir else None
-    pass_ = RecoaterPass(scene, vtk_dir=vtk_dir, supply_path=supply)
+    bed = scene.plate.kind == "bed"
+    pass_ = RecoaterPass(scene, vtk_dir=vtk_dir, supply_path=supply, layer=1 if bed else 0,
+                         column_base=scene.plate_height if bed else 0.0)
+    if bed:  # the bed plate is layer 0, the spread layer 1
+        ys, n_bed, pass_.bed_plate = deposit_bed_plate(scene, out_dir, progress=progress, log=log, limits=limits)
+        run = deposition.Deposition(scene, out_dir, ys=ys, layer=1, first_particle_id=n_bed, stages=[pass_],
+                                    progress=progress, log=log, limits=limits)
+        pass_.prepare(run)
+        return run, pass_
     if resume:
         run = deposition.Deposition.resume(out_dir, progress=progress, checkpoint_every=checkpoint_every, log=log,
                                            scene=scene, stages=[pass_])
