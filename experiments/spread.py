@@ -17,8 +17,8 @@ not checkpointed yet (--checkpoint-every exits 2).
 With recoater.layers = N > 1 the run spreads N layers (yadelib.recoater.spread_layers: before each pass
 after the first the platform is lowered by recoater.layer_thickness and a new supply dosed): each
 layer's bed.npz (the stack after its pass), supply.npz, layer.json, report.html and vtk/ in
-OUT/layer_KK/; OUT/layer.json is the last layer's record with "layers", every layer's record; OUT/bed.npz
-and OUT/report.html the last stack.  Such a run is not checkpointed yet (--checkpoint-every exits 2).
+OUT/layer_KK/; OUT/layer.json is the last layer's record with "layers", every layer's record; OUT/layers.html a
+table of them; OUT/bed.npz and OUT/report.html the last stack.  Such a run is not checkpointed yet (--checkpoint-every exits 2).
 
 --checkpoint-every S: a checkpoint every S s of wall time, through the supply, the traverse and the
 settling; --resume goes on from the last one with the same --scene and --set (a difference is
@@ -178,10 +178,47 @@ def spread_many(scene, out, vtk=True):
                 "layers": records})
     write_layer_json(out, top)
     write_report(out, results[-1][0], la, before_dir=os.path.join(out, f"layer_{len(results):02d}"))
+    write_layers_page(out, scene, records, thickness)
     print(json.dumps([{k: r.get(k) for k in ("layer", "status", "layer_packing_fraction", "coverage", "surface_rq",
                                              "mass_per_area", "own_mass_per_area", "particles_in", "particles_on_plate",
                                              "particles_past_edge")} for r in records], indent=1))
     return EXIT[results[-1][0].status]
+
+
+LAYER_COLUMNS = (("layer", "layer", ""), ("status", "status", ""), ("gap", "nominal stack thickness [um]", 1e6),
+                 ("layer_packing_fraction", "stack phi", 1), ("layer_packing_fraction_sd", "phi s.d. (cells)", 1),
+                 ("coverage", "coverage", 1), ("surface_rq", "Rq [um]", 1e6), ("mass_per_area", "stack mass/area [kg/m2]", 1),
+                 ("own_mass_per_area", "layer's own mass/area [kg/m2]", 1), ("own_coverage", "layer's own coverage", 1),
+                 ("particles_in", "in", ""), ("particles_on_plate", "on plate", ""), ("particles_in_front", "in front", ""),
+                 ("particles_past_edge", "past edge", ""), ("lower_layers_collected", "lower layers' spheres pushed off", ""),
+                 ("tool_work_j", "tool work [J]", 1))
+
+
+def write_layers_page(out, scene, records, thickness):
+    """OUT/layers.html: one row per layer (the stack after its pass, and the layer's own spheres), each
+    linking its page OUT/layer_KK/report.html."""
+    import html
+
+    from analysis import pages
+
+    head = "".join(f"<th>{html.escape(title)}</th>" for _, title, _ in LAYER_COLUMNS)
+    rows = []
+    for r in records:
+        cells = []
+        for key, _, scale in LAYER_COLUMNS:
+            v = r.get(key)
+            text = "" if v is None else (f"{v * scale:.4g}" if isinstance(scale, (int, float)) and not isinstance(v, str)
+                                         else str(v))
+            if key == "layer":
+                text = f'<a href="layer_{v:02d}/report.html">{v}</a>'
+            cells.append(f"<td>{text}</td>")
+        rows.append("<tr>" + "".join(cells) + "</tr>")
+    body = [f"<h1>{html.escape(scene.name)}: {len(records)} layers</h1>",
+            f"<p>Before each pass after the first the platform is lowered by {thickness * 1e6:.1f} um "
+            "and a new supply dosed (yadelib.recoater.spread_layers). The stack's metrics count from the plate to the "
+            "surface over the window; the layer's own are of its own spheres (analysis.spreading).</p>",
+            f"<table><tr>{head}</tr>{''.join(rows)}</table>"]
+    return pages.write_page(os.path.join(out, "layers.html"), f"{scene.name}: layers", body)
 
 
 def write_report(out, bed, la, before_dir=None):

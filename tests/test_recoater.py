@@ -281,6 +281,9 @@ def test_two_layers_lower_the_platform_and_spread_again_each_accounted_for(tmp_p
     assert proc.returncode in (0, 3), proc.stderr[-3000:]
     layers = json.loads((out / "layer.json").read_text())["layers"]
     assert [r["layer"] for r in layers] == [1, 2] and layers[1]["gap"] == pytest.approx(gap + thickness)
+    page = (out / "layers.html").read_text()  # one row per layer, each linking its own page
+    assert all(f'href="layer_{k:02d}/report.html"' in page and (out / f"layer_{k:02d}" / "report.html").exists()
+               for k in (1, 2))
     beds = [Bed.load(out / f"layer_{k:02d}" / "bed.npz") for k in (1, 2)]
     assert np.array_equal(Bed.load(out / "bed.npz").positions, beds[1].positions)
     rho = load_scene(SPREAD_SMALL).materials["PA12_soft"].density
