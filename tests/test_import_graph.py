@@ -29,7 +29,7 @@ PACKAGES = ("yadelib", "analysis")
 LAYERS = {
     "base": ("yadelib.fileio", "yadelib.materials"),
     "scene": ("yadelib.psd", "yadelib.contact", "yadelib.laws", "yadelib.fidelity", "yadelib.config"),
-    "geometry": ("yadelib.geometry",),
+    "geometry": ("yadelib.geometry", "yadelib.locality"),
     "bed": ("yadelib.bed", "yadelib.synthetic", "yadelib", "yadelib.provenance"),
     "process": ("yadelib.insertion", "yadelib.levelling", "yadelib.layer_plan", "yadelib.threads", "yadelib.ranks",
                 "yadelib.spreading"),

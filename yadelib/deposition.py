@@ -48,7 +48,7 @@ import time
 
 import numpy as np
 
-from . import contact, fidelity, laws, psd, ranks, threads
+from . import contact, fidelity, laws, locality, psd, ranks, threads
 from .bed import sphere_kinetic_energy
 from .config import ConfigError, scene_from_dict
 from .fileio import OutputLock, atomic_write, prepare_output_folder
@@ -380,6 +380,9 @@ class Deposition:
             existing_pos, existing_r = pos[near], radii[near]
         positions, placed, deferred = place_group(self.radii[take], low, high, self.rng, per, existing_pos,
                                                   existing_r, ins.max_attempts, region_inset(self.scene))
+        # bodies near in space get near ids (memory order): the group in Morton order (yadelib.locality)
+        order = locality.morton_order(positions, low, high, periodic=(per[0] > 0, per[1] > 0, False))
+        positions, placed = positions[order], placed[order]
         chosen = [take[k] for k in placed]
         if not chosen:
             raise UnstableRun(f"no particle of a group of {len(take)} could be placed in the insertion volume "

@@ -1,0 +1,61 @@
+"""Space-filling-curve order of particles (engine-free, numpy only): the order in which the
+spheres of a group are handed to the engine, so that bodies near in space are near in memory.
+
+Definition.  A position p inside the box [low, high) is quantised on each axis to
+``BITS`` = 21 bits, q_a = floor((p_a - low_a) / (high_a - low_a) * 2^21) clipped to
+[0, 2^21 - 1], and the three integers are interleaved bit by bit (x in bit 0, y in bit 1, z in
+bit 2 of every triple) into one 63-bit Morton (Z-order) code; the order is the stable argsort
+of the codes.  Points in one octant of the box come before those of the next, recursively, so
+a run of consecutive indices covers a compact piece of space.  Along a periodic axis a
+position is wrapped into [low, high) first (``periodic``).
+
+Pitfalls.  The order is a permutation of the same positions: which spheres exist and where
+does not change, only the body ids they get (``tests/test_locality.py``).  A YADE run with
+another body order sums the contact forces on a body in another order, so after many steps two
+runs differ by round-off grown through the packing (as any two seeds' runs differ), not by
+physics.  Morton order has jumps between octants (Hilbert order has none); for the cache, what
+matters is that neighbours share a line or page most of the time, which both give.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+BITS = 21  # per axis: 3 x 21 = 63 bits in one uint64
+
+
+def _spread(v: np.ndarray) -> np.ndarray:
+    """Spread the low 21 bits of ``v`` (uint64) so that bit k lands on bit 3k."""
+    v = v & np.uint64(0x1FFFFF)
+    v = (v | (v << np.uint64(32))) & np.uint64(0x1F00000000FFFF)
+    v = (v | (v << np.uint64(16))) & np.uint64(0x1F0000FF0000FF)
+    v = (v | (v << np.uint64(8))) & np.uint64(0x100F00F00F00F00F)
+    v = (v | (v << np.uint64(4))) & np.uint64(0x10C30C30C30C30C3)
+    v = (v | (v << np.uint64(2))) & np.uint64(0x1249249249249249)
+    return v
+
+
+def morton_codes(positions, low, high, periodic=(False, False, False)) -> np.ndarray:
+    """Morton codes (uint64, one per row of ``positions`` (k, 3) [m]) in the box [low, high) [m];
+    ``periodic`` (3 booleans): the axes along which a position is wrapped into the box first."""
+    p = np.asarray(positions, float).reshape(-1, 3)
+    low, high = np.asarray(low, float), np.asarray(high, float)
+    span = high - low
+    if np.any(span <= 0):
+        raise ValueError(f"morton_codes: empty box low {low.tolist()} high {high.tolist()}")
+    u = (p - low) / span
+    per = np.asarray(periodic, bool)
+    u[:, per] = np.mod(u[:, per], 1.0)
+    q = np.clip(np.floor(u * (1 << BITS)), 0, (1 << BITS) - 1).astype(np.uint64)
+    return _spread(q[:, 0]) | (_spread(q[:, 1]) << np.uint64(1)) | (_spread(q[:, 2]) << np.uint64(2))
+
+
+def morton_order(positions, low=None, high=None, periodic=(False, False, False)) -> np.ndarray:
+    """The permutation (int array) that puts ``positions`` (k, 3) [m] in Morton order within
+    [low, high) (default: their bounding box); stable, so equal codes keep their order."""
+    p = np.asarray(positions, float).reshape(-1, 3)
+    if len(p) == 0:
+        return np.zeros(0, int)
+    low = p.min(0) if low is None else np.asarray(low, float)
+    high = p.max(0) if high is None else np.asarray(high, float)
+    high = np.where(high > low, high, low + 1.0)  # a flat set (one plane, one point) still sorts
+    return np.argsort(morton_codes(p, low, high, periodic), kind="stable")
