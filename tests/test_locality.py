@@ -1,13 +1,15 @@
-"""Locality is invisible: the Morton order of ``yadelib.locality`` changes which body id a sphere
-gets, never which spheres exist, where, or which contacts they make.
+"""Locality is invisible: the orders of ``yadelib.locality`` (the sweep order the deposition
+inserts with, and Morton order) change which body id a sphere gets, never which spheres exist,
+where, or which contacts they make.
 
-Engine-free: the order is a permutation, puts the eight octant corners in bit order, wraps
-periodic axes, and makes consecutive points near.  With YADE (``tests/scenes/small.toml``, a few
-seconds each): a deposition's first group inserted in Morton order against the same group in
-the order it was drawn is the same set of spheres (keyed by the persistent particle id, with
-position, radius and material) bit for bit after a free fall, and with the same contacts once it
-has landed; a settled bed loaded into YADE in file order and in Morton order has the same
-contacts (keyed by particle, so by position) with the same normal forces.
+Engine-free: the orders are permutations; Morton order puts the eight octant corners in bit
+order, wraps periodic axes and makes consecutive points near; the sweep order sorts by height.
+With YADE (``tests/scenes/small.toml``, a few seconds each): a deposition whose groups are
+inserted in sweep order against the same groups in the order they were drawn is the same set of
+spheres (keyed by the persistent particle id, with position, radius and material) bit for bit
+in free fall, and has the same contacts once the first group has landed; a settled bed loaded
+into YADE in file order, in sweep order and in Morton order has the same contacts (keyed by
+particle, so by position) with the same normal forces.
 """
 import os
 
@@ -46,6 +48,12 @@ def test_a_periodic_axis_is_wrapped_before_the_code():
     assert np.array_equal(a, b)
 
 
+def test_sweep_order_sorts_by_the_axis_and_keeps_ties_in_order():
+    p = np.array([[0.0, 0.0, 3.0], [1.0, 0.0, 1.0], [2.0, 0.0, 3.0], [3.0, 0.0, 0.5]])
+    assert locality.sweep_order(p, 2).tolist() == [3, 1, 0, 2]
+    assert locality.sweep_order(p, 0).tolist() == [0, 1, 2, 3]
+
+
 def _spheres(bed):
     """{particle id: (x, y, z, radius, material)} of a bed."""
     return {int(i): (*map(float, p), float(r), int(m))
@@ -67,19 +75,19 @@ def _first_group(tmp_path, max_time, sort):
     from yadelib.config import load_scene
 
     scene = load_scene(SMALL).with_overrides({"stopping.max_time": max_time})
-    original = locality.morton_order
+    original = locality.sweep_order
     if not sort:  # the order the group was drawn in
-        deposition.locality.morton_order = lambda p, *a, **k: np.arange(len(p))
+        deposition.locality.sweep_order = lambda p, *a, **k: np.arange(len(p))
     try:
         run = deposition.Deposition(scene, str(tmp_path), progress=False)
         bed = run.run()
     finally:
-        deposition.locality.morton_order = original
+        deposition.locality.sweep_order = original
     return bed, list(run.ys.sphere_ids), [run.ys.particle_ids[b] for b in run.ys.sphere_ids]
 
 
-def test_groups_in_morton_order_are_the_same_set_of_spheres_and_contacts(tmp_path):
-    # 8 ms: both groups of the scene inserted (each in Morton order), in free fall: bit for bit
+def test_groups_in_sweep_order_are_the_same_set_of_spheres_and_contacts(tmp_path):
+    # 8 ms: both groups of the scene inserted (each in sweep order), in free fall: bit for bit
     sorted_bed, ids, pids_sorted = _first_group(tmp_path / "a", 8e-3, True)
     drawn_bed, _, pids_drawn = _first_group(tmp_path / "b", 8e-3, False)
     assert len(pids_sorted) > 75  # the second group is in
@@ -124,13 +132,17 @@ def _reloaded(bed, order, steps):
     return ys.to_bed()
 
 
-def test_a_settled_bed_in_morton_order_has_the_same_contacts(settled_bed):
+@pytest.mark.parametrize("order", ["sweep", "morton"])
+def test_a_reordered_settled_bed_has_the_same_contacts(settled_bed, order):
     bed = settled_bed
     file_order = np.arange(bed.n)
-    morton = locality.morton_order(bed.positions, (0, 0, 0), tuple(bed.box_lengths), (True, True, False))
-    assert not np.array_equal(morton, file_order)
+    if order == "sweep":
+        other = locality.sweep_order(bed.positions, 2)
+    else:
+        other = locality.morton_order(bed.positions, (0, 0, 0), tuple(bed.box_lengths), (True, True, False))
+    assert not np.array_equal(other, file_order)
     for steps in (1, 200):
-        a, b = _reloaded(bed, file_order, steps), _reloaded(bed, morton, steps)
+        a, b = _reloaded(bed, file_order, steps), _reloaded(bed, other, steps)
         ca, cb = _contacts(a), _contacts(b)
         assert len(ca) > bed.n  # a bed: more than one contact per sphere
         assert ca.keys() == cb.keys()

@@ -380,8 +380,8 @@ class Deposition:
             existing_pos, existing_r = pos[near], radii[near]
         positions, placed, deferred = place_group(self.radii[take], low, high, self.rng, per, existing_pos,
                                                   existing_r, ins.max_attempts, region_inset(self.scene))
-        # bodies near in space get near ids (memory order): the group in Morton order (yadelib.locality)
-        order = locality.morton_order(positions, low, high, periodic=(per[0] > 0, per[1] > 0, False))
+        # bodies near in space get near ids (memory order): the group sorted along the collider's axis
+        order = locality.sweep_order(positions, self.engine.SORT_AXIS)  # (yadelib.locality)
         positions, placed = positions[order], placed[order]
         chosen = [take[k] for k in placed]
         if not chosen:

@@ -86,6 +86,7 @@ from yade.wrapper import (  # noqa: E402
 O = Omega()
 WALL_MASS = 1.0  # kg, see module docstring
 FLOOR_PERIODS = 1000  # half-width of the periodic floor in box lengths (see _add_walls)
+SORT_AXIS = 2  # the collider's sort axis, z (module docstring); the deposition inserts groups in its order
 
 
 class YadeScene:
@@ -158,7 +159,7 @@ class YadeScene:
             geoms.append(Ig2_Facet_Sphere_ScGeom())
         O.engines = [
             ForceResetter(),
-            InsertionSortCollider(bounds, verletDist=verlet, allowBiggerThanPeriod=True, sortAxis=2, label="collider"),
+            InsertionSortCollider(bounds, verletDist=verlet, allowBiggerThanPeriod=True, sortAxis=SORT_AXIS, label="collider"),
             InteractionLoop(geoms, [ip2], [law2], label="loop"),
             NewtonIntegrator(damping=0.0, gravity=(0, 0, -scene.gravity), label="newton"),
         ]

@@ -1,7 +1,16 @@
-"""Space-filling-curve order of particles (engine-free, numpy only): the order in which the
-spheres of a group are handed to the engine, so that bodies near in space are near in memory.
+"""The order in which the spheres of a group are handed to the engine, so that bodies near in
+space are near in memory (engine-free, numpy only).
 
-Definition.  A position p inside the box [low, high) is quantised on each axis to
+``sweep_order`` (what ``yadelib.deposition`` inserts with): the stable argsort of the positions
+along the collider's sort axis (z, ``yadelib.engine.SORT_AXIS``).  YADE's InsertionSortCollider
+keeps the bounds sorted along that axis and creates interactions as it sweeps it, so a group in
+sweep order gets its bodies in the order in which its interactions are made and walked, and the
+collider's insertion sort of a new group (or of the whole scene after a load) has nothing to
+swap.  Measured on the 104832-sphere tiled bed (``benchmarks/locality.py``, ``reports/scale/``):
+2.28 us per particle-step in sweep order, 2.86 in Morton order, 4.26 in random order (what large
+groups inserted as drawn give), and the collider's first full sort 59 s against 167 s (Morton).
+
+``morton_order``: a space-filling (Z-order) curve over x, y, z.  Definition.  A position p inside the box [low, high) is quantised on each axis to
 ``BITS`` = 21 bits, q_a = floor((p_a - low_a) / (high_a - low_a) * 2^21) clipped to
 [0, 2^21 - 1], and the three integers are interleaved bit by bit (x in bit 0, y in bit 1, z in
 bit 2 of every triple) into one 63-bit Morton (Z-order) code; the order is the stable argsort
@@ -14,7 +23,8 @@ does not change, only the body ids they get (``tests/test_locality.py``).  A YAD
 another body order sums the contact forces on a body in another order, so after many steps two
 runs differ by round-off grown through the packing (as any two seeds' runs differ), not by
 physics.  Morton order has jumps between octants (Hilbert order has none); for the cache, what
-matters is that neighbours share a line or page most of the time, which both give.
+matters is that neighbours share a line or page most of the time, which both give; YADE's
+collider sweeps along one axis, which Morton order does not follow (measured above).
 """
 from __future__ import annotations
 
@@ -59,3 +69,9 @@ def morton_order(positions, low=None, high=None, periodic=(False, False, False))
     high = p.max(0) if high is None else np.asarray(high, float)
     high = np.where(high > low, high, low + 1.0)  # a flat set (one plane, one point) still sorts
     return np.argsort(morton_codes(p, low, high, periodic), kind="stable")
+
+
+def sweep_order(positions, axis: int = 2) -> np.ndarray:
+    """The permutation (int array) that sorts ``positions`` (k, 3) [m] along ``axis`` (stable)."""
+    p = np.asarray(positions, float).reshape(-1, 3)
+    return np.argsort(p[:, axis], kind="stable")
