@@ -196,7 +196,11 @@ def table():
     extra_path = os.path.join(OUT, "depositions.json")  # end-to-end runs, benchmarks/distributed.py --depositions
     if os.path.exists(extra_path):
         rows += json.load(open(extra_path))
-    atomic_write(os.path.join(REPORT, "scaling.json"), json.dumps(serial_rows() + rows, indent=1) + "\n")
+    import scale_rows  # rows other benchmarks put there (benchmarks/scale_rows.py) are kept
+
+    own = {SERIAL_SOURCE} | {r["source"] for r in rows}
+    others = [r for r in scale_rows.rows() if r.get("source") not in own and not r.get("source", "").startswith("benchmarks/distributed.py")]
+    atomic_write(os.path.join(REPORT, "scaling.json"), json.dumps(serial_rows() + rows + others, indent=1) + "\n")
     return text
 
 

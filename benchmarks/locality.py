@@ -196,6 +196,12 @@ def table():
                      f"| {r['steps_per_collider_run']:.1f} | {r['interactions_per_particle_end']:.2f} | {r['load_at_start']:.1f} |")
     text = "\n".join(L) + "\n"
     atomic_write(REPORT, text)
+    import scale_rows
+
+    scale_rows.update("benchmarks/locality.py --steps (tiled bench bed at rest, CPU time, shared machine)",
+                      [{"engine": "yade", "threads": 1, "ranks": 1, "n_particles": r["n_particles"],
+                        "seconds_per_particle_step": r["s_per_particle_step"], "body_order": r["order"],
+                        "interactions_sorted": r["sorted_interactions"], "load_at_start": r["load_at_start"]} for r in st])
     return text
 
 
