@@ -101,11 +101,11 @@ def test_a_counter_rotating_roller_spreads_a_layer_and_conserves_the_particles(t
 HEAP = {"supply.kind": "heap", "plate.kind": "rough", "contact.law": "hertz_mindlin_dmt", "contact.rolling_friction": 0.3,
         "materials.PA12_soft.restitution": 0.5, "insertion.x_min": 300e-6, "insertion.x_max": 550e-6, "plate.length_x": 630e-6,
         "insertion.target_value": 30, "insertion.group_size": 30, "stopping.max_time": 0.1}
-# Between the settled supply and the end of the run, with no tool touching it, two spheres of that heap
-# crept by 0.2 d_min (one on its top, one thrown off it), the others by less than 0.02 d_min; a blade that
-# touched it (a gap of 80 um, below the heap's top of 154 um) pushed 11 of its 28 spheres off the plate and
-# moved those it left by up to 2.7 d_min.
-CREEP = 0.5 * 35e-6
+# Between the settled supply and the end of the run, with no tool touching it, spheres of that heap crept
+# by up to 0.2 d_min (one realisation) and 0.57 d_min (another, after the insertion order changed), most by
+# less than 0.02 d_min; a blade that touched it (a gap of 80 um, below the heap's top of 154 um) pushed 11
+# of its 28 spheres off the plate and moved those it left by up to 2.7 d_min.
+CREEP = 1.0 * 35e-6
 
 
 def heap_pass(tmp_path, gap, x_end, **more):
@@ -268,7 +268,8 @@ def test_two_layers_lower_the_platform_and_spread_again_each_accounted_for(tmp_p
     from yadelib.bed import Bed
 
     out = tmp_path / "two"
-    thickness, gap = 80e-6, load_scene(SPREAD_SMALL).recoater.gap
+    # T below the released second column's top (about 160 um above the first layer), so that the second tool meets it
+    thickness, gap = 40e-6, load_scene(SPREAD_SMALL).recoater.gap
     more = {"recoater.layers": 2, "recoater.layer_thickness": thickness, "stopping.max_time": 0.1}
     sets = [f"--set={k}={v!r}" for k, v in {**TINY, **more}.items()]
     cmd = ["/usr/bin/python3", os.path.join(ROOT, "experiments", "spread.py"), "--scene", SPREAD_SMALL, "--out", str(out),
@@ -312,8 +313,9 @@ def test_a_bed_plate_is_deposited_levelled_and_spread_over_with_its_particles_co
     from yadelib.bed import Bed
 
     height = 140e-6
-    scene = tiny(**{"plate.kind": "bed", "plate.bed_height": height, "insertion.z_bottom": 400e-6,
-                    "insertion.z_top": 700e-6, "stopping.max_time": 0.1})
+    # the blade 100 um above the bed, below the top of the released column (about 160 um high on the bed)
+    scene = tiny(**{"plate.kind": "bed", "plate.bed_height": height, "recoater.gap": 100e-6,
+                    "insertion.z_bottom": 400e-6, "insertion.z_top": 700e-6, "stopping.max_time": 0.1})
     assert scene.plate_height == height
     bed, run, pass_ = spread(scene, tmp_path)
     made = pass_.bed_plate

@@ -481,6 +481,7 @@ def spreading_run(scene, out_dir=None, *, vtk=True, progress=True, log=None, lim
         ys, n_bed, pass_.bed_plate = deposit_bed_plate(scene, out_dir, progress=progress, log=log, limits=limits)
         run = deposition.Deposition(scene, out_dir, ys=ys, layer=1, first_particle_id=n_bed, stages=[pass_],
                                     progress=progress, log=log, limits=limits)
+        _count_lower_layers(run)
         pass_.prepare(run)
         return run, pass_
     if resume:
@@ -512,6 +513,17 @@ def layer_scene(scene, k):
                                  "insertion.z_top": scene.insertion.z_top + rise})
 
 
+def _count_lower_layers(run):
+    """The energy invariant of a run over the layers below counts the potential energy their spheres
+    release from where they are now (pushed or dragged down by the pass) as it counts the new
+    particles' (``Deposition.z0``, ``mass_of``)."""
+    O = run.engine.O
+    for b in run.ys.sphere_ids:
+        if b not in run.z0:
+            run.z0[b] = float(O.bodies[b].state.pos[2])
+            run.mass_of[b] = float(O.bodies[b].state.mass)
+
+
 def spread_layers(scene, out_dir=None, *, vtk=True, progress=True, log=None, limits=None):
     """Spread recoater.layers layers of ``scene`` in YADE, one pass each: [(bed, run, pass), ...], a
     layer's bed the whole stack after its pass.  Layer k (from 0) runs ``layer_scene(scene, k)`` on the
@@ -537,6 +549,7 @@ def spread_layers(scene, out_dir=None, *, vtk=True, progress=True, log=None, lim
         if below is not None:
             run.engine.retire_bodies(below.tool_ids)
             pass_.plate_ids = below.plate_ids
+            _count_lower_layers(run)
         pass_.prepare(run)
         bed = run.run()
         results.append((bed, run, pass_))
