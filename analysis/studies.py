@@ -50,6 +50,31 @@ TABULATED = tuple(k for k, _, _ in PLOTTED) + (
     "coordination_number_mean_without_rattlers", "rattler_fraction", "g_first_peak_height", "n_bulk")
 
 
+@dataclass(frozen=True)
+class Measures:
+    """What a study measures of each finished row: ``numbers(bed, scene)`` -> {quantity: value}
+    (None: ``analysis.measure.measure`` of the bed), the four ``plotted`` panels (key, axis
+    label, scale), the ``tabulated`` keys (the plotted first), ``units`` {key: unit} (None: those
+    of ``analysis.measure.QUANTITIES``), ``overlays`` (the g(r) and phi(z) figures of a poured
+    bed) and the report's ``description`` (HTML) of the numbers.  ``BED`` is a deposition's; ``analysis.spread_studies.SPREAD`` a spread layer's."""
+    plotted: tuple = PLOTTED
+    tabulated: tuple = TABULATED
+    numbers: object = None
+    units: object = None
+    overlays: bool = True
+    description: str = "numbers of <code>analysis.measure.measure</code> (bulk window, geometric contacts)"
+
+    def unit(self, q):
+        if self.units is None:
+            from analysis.measure import QUANTITIES
+
+            return QUANTITIES.get(q, ("", ""))[0]
+        return self.units.get(q, "")
+
+
+BED = Measures()
+
+
 def psd_width(scene) -> float:
     """s.d. / mean of the number-basis diameter distribution of the powder (all components) [-]."""
     from yadelib.psd import component_number_fractions, moment
@@ -148,9 +173,10 @@ class StudyRow:
 _STATES = {"done": "ok", "failed": "failed", "unfinished": "unfinished", "not run": "not run"}
 
 
-def study_rows(records, xs, measure_options=None, series="") -> list:
+def study_rows(records, xs, measure_options=None, series="", measures=BED) -> list:
     """A :class:`StudyRow` per row record (``yadelib.batchrun.collect``: attributes row, scene,
-    scene_path, folder, state), with its x values and, for a done row, its bed's numbers;
+    scene_path, folder, state), with its x values and, for a done row, its bed's numbers
+    (``measures.numbers``, by default ``analysis.measure.measure`` with ``measure_options``);
     ``series``: the name of the rows' table in a study of several tables."""
     from analysis.measure import measure
     from yadelib.bed import Bed
@@ -168,7 +194,9 @@ def study_rows(records, xs, measure_options=None, series="") -> list:
             row.seed = scene.seed
         if row.ok:
             try:
-                row.numbers = measure(Bed.load(st.bed_path), **(measure_options or {}))
+                bed = Bed.load(st.bed_path)
+                row.numbers = (measures.numbers(bed, scene) if measures.numbers is not None
+                               else measure(bed, **(measure_options or {})))
             except ValueError as exc:
                 row.state, row.error = "failed", f"analysis: {exc}"
         rows.append(row)
@@ -228,7 +256,7 @@ def _members(rows, point):
     return [r for r in rows if r.ok and _point_key(r) == (point.get("series", ""),) + _key(point["x"])]
 
 
-def study_figure(rows, points, xs):
+def study_figure(rows, points, xs, plotted=PLOTTED):
     """The four panels (PLOTTED) against the first varied parameter, one curve per table (series)
     and value of the others; seeds as small dots, points as mean +- s.d."""
     import matplotlib
@@ -239,7 +267,7 @@ def study_figure(rows, points, xs):
     series = {}
     for p in points:
         series.setdefault((p.get("series", ""),) + tuple(map(str, p["x"][1:])), []).append(p)
-    for ax, (q, label, scale) in zip(axes.flat, PLOTTED):
+    for ax, (q, label, scale) in zip(axes.flat, plotted):
         for k, (rest, pts) in enumerate(series.items()):
             if not isinstance(pts[0]["x"][0], (int, float)):
                 continue
@@ -299,13 +327,13 @@ def _html_table(head, body):
     return "<table>" + "\n".join(rows) + "</table>"
 
 
-def write_report(report_dir, table_path, rows, points, xs, title=None, command=None, commit=""):
+def write_report(report_dir, table_path, rows, points, xs, title=None, command=None, commit="", measures=BED):
     """Write index.html, study.png, points.csv, rows.csv and study.json into ``report_dir``;
     ``table_path``: the table, or a list of the tables of a study of several (a column
     ``series`` then names each row's and point's table); ``commit``: the code's git commit,
-    recorded.  Returns the path of index.html."""
-
-    from analysis.measure import QUANTITIES
+    recorded; ``measures``: the :class:`Measures` the rows were measured with.  Returns the path
+    of index.html."""
+    TABULATED, PLOTTED = measures.tabulated, measures.plotted
 
     os.makedirs(report_dir, exist_ok=True)
     tables = [table_path] if isinstance(table_path, (str, os.PathLike)) else list(table_path)
@@ -349,13 +377,14 @@ def write_report(report_dir, table_path, rows, points, xs, title=None, command=N
 
     figs = []
     if points:
-        png = pages.png_bytes(study_figure(rows, points, xs))
+        png = pages.png_bytes(study_figure(rows, points, xs, PLOTTED))
         with open(os.path.join(report_dir, "study.png.tmp"), "wb") as fh:
             fh.write(png)
         os.replace(os.path.join(report_dir, "study.png.tmp"), os.path.join(report_dir, "study.png"))
         figs.append((f"{', '.join(label for _, label, _ in PLOTTED)} against {x_label(xs[0])}: mean \u00b1 s.d. "
                      "over seeds (error bars), single seeds as grey dots.", png))
-        figs += overlay_figures(rows, points, xs)
+        if measures.overlays:
+            figs += overlay_figures(rows, points, xs)
 
     stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     n_ok = sum(r.ok for r in rows)
@@ -364,7 +393,7 @@ def write_report(report_dir, table_path, rows, points, xs, title=None, command=N
             f"{', '.join(f'<code>{html.escape(n)}</code>' for n in names)}: {len(rows)} rows, {n_ok} finished, {len(bad)} not "
             f"(listed below), {len(points)} points. Varied: {html.escape(', '.join(x_label(x) for x in xs))}. "
             f"Each point is the mean \u00b1 sample standard deviation (ddof = 1) over the seeds that finished; "
-            f"numbers of <code>analysis.measure.measure</code> (bulk window, geometric contacts).</p>"]
+            f"{measures.description}.</p>"]
     if command:
         body.append(f"<p>Made by: <code>{html.escape(command)}</code></p>")
     if few:
@@ -372,7 +401,7 @@ def write_report(report_dir, table_path, rows, points, xs, title=None, command=N
                     + ", ".join(html.escape(", ".join(_fmt(v) for v in p["x"])) + f" (n = {p['n']})" for p in few) + "</p>")
     for caption, png in figs:
         body.append(pages.figure_html("", caption, png))
-    head = lead + [x_label(x) for x in xs] + ["seeds"] + [f"{q} [{QUANTITIES.get(q, ('', ''))[0]}]" for q in TABULATED]
+    head = lead + [x_label(x) for x in xs] + ["seeds"] + [f"{q} [{measures.unit(q)}]" for q in TABULATED]
     body.append("<h2>Points (mean \u00b1 s.d. over seeds)</h2>")
     body.append(_html_table(head, [[html.escape(v) for v in series(p)] + [html.escape(_fmt(v)) for v in p["x"]] + [str(p["n"])]
                                    + [f"{_fmt(p['mean'][q])} \u00b1 {_fmt(p['std'][q], 2)}" for q in TABULATED]
@@ -403,13 +432,13 @@ def write_report(report_dir, table_path, rows, points, xs, title=None, command=N
     return pages.write_page(os.path.join(report_dir, "index.html"), title, body)
 
 
-def print_summary(rows, points, xs, stream=None):
+def print_summary(rows, points, xs, stream=None, plotted=PLOTTED):
     """The points and, last, every row left out of the means with its state and error."""
     stream = stream or sys.stdout
     print(f"{len(rows)} rows, {sum(r.ok for r in rows)} finished, {len(points)} points; x = {', '.join(xs)}", file=stream)
     for p in points:
         print("  " + (f"{p['series']}: " if p.get("series") else "") + ", ".join(f"{x} = {_fmt(v)}" for x, v in zip(xs, p["x"])) + f"  n = {p['n']}  "
-              + "  ".join(f"{q} {_fmt(p['mean'][q])} \u00b1 {_fmt(p['std'][q], 2)}" for q, _, _ in PLOTTED), file=stream)
+              + "  ".join(f"{q} {_fmt(p['mean'][q])} \u00b1 {_fmt(p['std'][q], 2)}" for q, _, _ in plotted), file=stream)
     bad = not_finished(rows)
     if bad:
         print(f"{len(bad)} rows not finished (left out of the means):", file=stream)

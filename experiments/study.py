@@ -11,7 +11,9 @@ rebuilding the row's scene from the table.  The varied parameters are the column
 more than one value, or those of ``--x`` or of a ``# study-x: NAME[, NAME]`` line in the
 table (``analysis/studies.py``; with several tables, those of the first).  Several tables make
 one study with a series per table (e.g. one x reached in two ways): points are grouped by
-table and x.
+table and x.  A table whose scene spreads a layer (a ``[recoater]``: yade-batch runs each row as
+one pass) is measured by its layer (``analysis/spread_studies.py``: layer packing fraction,
+coverage, Rq, mass per area, the accounting) instead of the bulk numbers of a poured bed.
 
 Exit status: 0 every row finished; 3 a row failed, did not settle or has not run (each listed
 with its error, and in the report); 2 the table cannot be read.  yade-batch's own exit status
@@ -27,6 +29,17 @@ sys.path.insert(0, ROOT)
 from analysis import studies  # noqa: E402
 from yadelib import batchrun  # noqa: E402
 from yadelib.deposition import git_commit  # noqa: E402
+
+
+def measures_of(records):
+    """What the study measures: a spread layer's numbers when a row's scene has a [recoater]
+    (``analysis.spread_studies``, over ``yadelib.spreading.layer_window``), else a poured bed's."""
+    if any(rec.scene is not None and rec.scene.recoater is not None for rec in records):
+        from analysis.spread_studies import spread_measures
+        from yadelib.spreading import layer_window
+
+        return spread_measures(layer_window)
+    return studies.BED
 
 
 def main(argv=None):
@@ -55,13 +68,15 @@ def main(argv=None):
     collected = [batchrun.collect(table, out=args.out, root=ROOT) for table in args.tables]
     records, table_xs = collected[0]
     xs = list(args.x or table_xs or batchrun.varied_columns([r.row for r in records]))
+    measures = measures_of([rec for recs, _ in collected for rec in recs])
     rows = [row for table, (recs, _) in zip(args.tables, collected)
-            for row in studies.study_rows(recs, xs, series=os.path.splitext(os.path.basename(table))[0] if several else "")]
-    points = studies.summarise(rows)
+            for row in studies.study_rows(recs, xs, series=os.path.splitext(os.path.basename(table))[0] if several else "",
+                                          measures=measures)]
+    points = studies.summarise(rows, measures.tabulated)
     command = "/usr/bin/python3 experiments/study.py " + " ".join(argv if argv is not None else sys.argv[1:])
     path = studies.write_report(args.report, args.tables if several else args.tables[0], rows, points, xs, title=args.title, command=command,
-                                commit=git_commit())
-    studies.print_summary(rows, points, xs)
+                                commit=git_commit(), measures=measures)
+    studies.print_summary(rows, points, xs, plotted=measures.plotted)
     print(f"report: {path}")
     return 3 if studies.not_finished(rows) else 0
 

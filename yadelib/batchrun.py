@@ -15,7 +15,9 @@ False: it is a failure), and scene fields, their dotted path written with ``__``
 paths are taken from the repository root.
 
 A row's folder is OUT/<run id>, the run id being ``Scene.identity()`` (a hash of the
-canonical scene, bookkeeping kept apart).  Its state (:func:`row_state`):
+canonical scene, bookkeeping kept apart).  A row whose scene has a ``[recoater]`` spreads one
+layer (``yadelib.recoater.spread_layer``: bed.npz is the spread layer, supply.npz the settled
+supply, no VTK); such a row is not checkpointed: an interrupted one starts again.  Its state (:func:`row_state`):
 
 * ``done``: ``bed.npz`` holds a settled bed (or a not settled one, with allow_not_settled);
 * ``failed``: the bed is unstable or not settled, or the run wrote ``error.json``;
@@ -255,11 +257,16 @@ def _run_locked_row(scene, folder, description, overrides, checkpoint_every, log
         kept = _set_aside_failed_attempt(folder)
         say(f"[{description}] retrying a failed row ({before.error}); the failed attempt is in {kept}")
     try:
-        if os.path.exists(os.path.join(folder, "checkpoint.json")):
+        if scene.recoater is not None:  # a spreading row: one pass, from the start (not checkpointed yet)
+            from .recoater import spread_layer
+
+            bed = spread_layer(scene, folder, vtk=False, log=log)[0]
+        elif os.path.exists(os.path.join(folder, "checkpoint.json")):
             run = deposition.Deposition.resume(folder, checkpoint_every=checkpoint_every, log=log)
+            bed = run.run()
         else:
             run = deposition.Deposition(scene, folder, checkpoint_every=checkpoint_every, log=log)
-        bed = run.run()
+            bed = run.run()
     except Exception as exc:  # the row fails, the study goes on
         atomic_write(os.path.join(folder, "error.json"),
                      json.dumps(dict(info, error=str(exc), kind=type(exc).__name__,

@@ -1,0 +1,70 @@
+"""A spreading study: what ``analysis.studies`` measures of a row whose scene spreads a layer
+(a scene with a ``[recoater]``, run by ``yadelib.batchrun`` as one pass).
+
+Each finished row's bed is the spread layer; its numbers are those of
+``analysis.spreading.layer_metrics`` over the measurement window the caller gives (the plate
+less one tool width at each end: ``yadelib.spreading.layer_window``, which ``experiments/study.py``
+passes), plus the pass's particle accounting, the tool's work and the run's cost from the bed's
+provenance (the recoater stage's record).  ``SPREAD`` is the :class:`analysis.studies.Measures`
+of such a study: the four panels are layer packing fraction, coverage, surface roughness Rq and
+mass per area against the varied parameter.
+"""
+from __future__ import annotations
+
+from .spreading import LAYER_QUANTITIES, layer_metrics
+from .studies import Measures
+
+PLOTTED = (
+    ("layer_packing_fraction", "layer packing fraction \u03c6 [-]", 1.0),
+    ("coverage", "coverage [-]", 1.0),
+    ("surface_rq", "surface roughness Rq [\u00b5m]", 1e6),
+    ("mass_per_area", "mass per area [kg/m\u00b2]", 1.0),
+)
+# from the pass's record in the bed's provenance (extra.stages), with their units
+PASS_QUANTITIES = {
+    "particles_in": ("-", "particles poured into the supply"),
+    "particles_on_plate": ("-", "particles behind the tool's rear face at the end"),
+    "particles_past_far_edge": ("-", "particles collected past the plate's far edge"),
+    "particles_past_back_edge": ("-", "particles collected past the plate's back edge x = 0"),
+    "tool_work_j": ("J", "work of the tool on the particles"),
+    "run_cpu_s": ("s", "CPU time of the whole run (supply, traverse, settling)"),
+}
+TABULATED = tuple(k for k, _, _ in PLOTTED) + (
+    "layer_packing_fraction_sd", "surface_ra", "layer_thickness", "gap_packing_fraction", "empty_patch_area",
+    "layer_to_supply_mean_diameter", "segregation_depth", "particles_on_plate", "particles_past_far_edge",
+    "particles_past_back_edge", "tool_work_j", "run_cpu_s")
+UNITS = {k: v[0] for k, v in {**LAYER_QUANTITIES, **PASS_QUANTITIES}.items()}
+
+
+def pass_numbers(bed) -> dict:
+    """The accounting, the tool's work [J] and the run's CPU time [s] from the recoater stage's
+    record in ``bed.provenance`` (empty where the bed holds none)."""
+    prov = bed.provenance or {}
+    stages = (prov.get("extra") or {}).get("stages") or []
+    rec = next((s for s in stages if s.get("stage") == "recoater"), {})
+    out = {k: rec[k] for k in PASS_QUANTITIES if k in rec}
+    if "work_j" in rec:
+        out["tool_work_j"] = rec["work_j"]
+    if prov.get("cpu_time_s") is not None:
+        out["run_cpu_s"] = prov["cpu_time_s"]
+    return out
+
+
+def layer_numbers(bed, *, plate_height, gap, x_range) -> dict:
+    """{quantity: value} of one spread layer: ``analysis.spreading.layer_metrics`` (plate top
+    ``plate_height`` [m], nominal thickness ``gap`` [m], window ``x_range`` (x0, x1) [m]) and
+    :func:`pass_numbers`."""
+    numbers = dict(layer_metrics(bed, plate_height=plate_height, gap=gap, x_range=x_range))
+    numbers.update(pass_numbers(bed))
+    return numbers
+
+
+def spread_measures(window) -> Measures:
+    """The :class:`analysis.studies.Measures` of a spreading study; ``window(scene)`` -> (x0, x1)
+    [m], the measurement window of a row's scene."""
+    def numbers(bed, scene):
+        return layer_numbers(bed, plate_height=scene.plate_height, gap=scene.recoater.gap, x_range=window(scene))
+
+    return Measures(plotted=PLOTTED, tabulated=TABULATED, numbers=numbers, units=UNITS, overlays=False,
+                    description="numbers of <code>analysis.spreading.layer_metrics</code> over the plate less one "
+                                "tool width at each end, and the pass's accounting from the bed's provenance")
