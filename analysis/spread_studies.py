@@ -11,6 +11,8 @@ mass per area against the varied parameter.
 """
 from __future__ import annotations
 
+import numpy as np
+
 from .spreading import LAYER_QUANTITIES, layer_metrics
 from .studies import Measures
 
@@ -28,11 +30,13 @@ PASS_QUANTITIES = {
     "particles_past_back_edge": ("-", "particles collected past the plate's back edge x = 0"),
     "tool_work_j": ("J", "work of the tool on the particles"),
     "run_cpu_s": ("s", "CPU time of the whole run (supply, traverse, settling)"),
+    "max_particle_speed": ("m/s", "largest translational speed of the bed's spheres at the end (a layer at rest: ~0)"),
+    "max_vertical_spin": ("rad/s", "largest |angular velocity about z| of the bed's spheres at the end"),
 }
 TABULATED = tuple(k for k, _, _ in PLOTTED) + (
     "layer_packing_fraction_sd", "surface_ra", "layer_thickness", "gap_packing_fraction", "empty_patch_area",
     "layer_to_supply_mean_diameter", "segregation_depth", "particles_on_plate", "particles_past_far_edge",
-    "particles_past_back_edge", "tool_work_j", "run_cpu_s")
+    "particles_past_back_edge", "tool_work_j", "run_cpu_s", "max_particle_speed", "max_vertical_spin")
 UNITS = {k: v[0] for k, v in {**LAYER_QUANTITIES, **PASS_QUANTITIES}.items()}
 
 
@@ -52,10 +56,19 @@ def pass_numbers(bed) -> dict:
 
 def layer_numbers(bed, *, plate_height, gap, x_range) -> dict:
     """{quantity: value} of one spread layer: ``analysis.spreading.layer_metrics`` (plate top
-    ``plate_height`` [m], nominal thickness ``gap`` [m], window ``x_range`` (x0, x1) [m]) and
-    :func:`pass_numbers`."""
+    ``plate_height`` [m], nominal thickness ``gap`` [m], window ``x_range`` (x0, x1) [m]),
+    :func:`pass_numbers` and ``max_particle_speed`` [m/s], the largest translational speed of the
+    bed's spheres, and ``max_vertical_spin`` [rad/s], the largest |omega_z|: a layer kept "not
+    settled" by spheres spinning in place about the vertical (no twisting resistance in the law) has
+    the first ~0 and the second large."""
     numbers = dict(layer_metrics(bed, plate_height=plate_height, gap=gap, x_range=x_range))
     numbers.update(pass_numbers(bed))
+    v = np.asarray(bed.velocities, float).reshape(-1, 3)
+    numbers["max_particle_speed"] = float(np.max(np.linalg.norm(v, axis=1))) if len(v) else 0.0
+    w = bed.angular_velocities
+    if w is not None:
+        w = np.asarray(w, float).reshape(-1, 3)
+        numbers["max_vertical_spin"] = float(np.max(np.abs(w[:, 2]))) if len(w) else 0.0
     return numbers
 
 

@@ -55,6 +55,13 @@ TOOL_DIFFERENCES = """\
 * Work of the tool: YADE sums it into its energy invariant; LAMMPS does not compute it.
 * Insertion and contact law: as in the deposition comparison (`yadelib/lammps.py`): fix pour in
   slabs at rest, `pair granular` Hertz + Tsuji damping + Mindlin with limit_damping.
+* Rolling resistance (`contact.law = "hertz_mindlin_dmt"` with `contact.rolling_friction` > 0, no
+  adhesion; `yadelib/laws/hertz_mindlin_dmt.py`): YADE's `includeMoment` caps the bending moment at
+  (mu_r / 2) R_mean |F_n| (exact mu_r R* |F_n| for equal spheres), LAMMPS' `rolling sds` at
+  mu_r R* |F_n| with the elastic force. Against the plate and the tool the effective radius differs
+  (YADE's floor box gives a sphere R* = R/2, LAMMPS' wall R* = R), so the caps there need not agree:
+  the rolling limit against a wall was not measured in either engine. Neither has twisting
+  resistance: a sphere spinning about the vertical keeps its spin.
 """
 
 
