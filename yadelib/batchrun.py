@@ -17,7 +17,8 @@ paths are taken from the repository root.
 A row's folder is OUT/<run id>, the run id being ``Scene.identity()`` (a hash of the
 canonical scene, bookkeeping kept apart).  A row whose scene has a ``[recoater]`` spreads one
 layer (``yadelib.recoater.spread_layer``: bed.npz is the spread layer, supply.npz the settled
-supply, no VTK); such a row is not checkpointed: an interrupted one starts again.  Its state (:func:`row_state`):
+supply, no VTK) as ``experiments/spread.py`` does without ``--checkpoint-every``: an
+interrupted one starts again.  Its state (:func:`row_state`):
 
 * ``done``: ``bed.npz`` holds a settled bed (or a not settled one, with allow_not_settled);
 * ``failed``: the bed is unstable or not settled, or the run wrote ``error.json``;
