@@ -85,7 +85,7 @@ def test_a_gap_below_the_smallest_sphere_lets_nothing_under_the_blade(tmp_path):
 def test_a_counter_rotating_roller_spreads_a_layer_and_conserves_the_particles(tmp_path):
     scene = load_scene(os.path.join(ROOT, "experiments", "scenes", "spread_small_roller.toml")).with_overrides(
         {**TINY, "insertion.x_min": 210e-6, "insertion.x_max": 500e-6, "recoater.x_start": 105e-6,
-         "recoater.x_end": 650e-6, "recoater.speed": 0.05,
+         "recoater.x_end": 650e-6, "recoater.speed": 0.05, "plate.length_x": 630e-6,  # a window to measure in
          # the rigid roller presses the spheres it rolls over into the plate: more overlap than a pour
          "checks.max_overlap_fraction": 0.15})
     bed, run, pass_ = spread(scene, tmp_path)

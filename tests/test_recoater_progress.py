@@ -1,5 +1,6 @@
-"""The recoater pass's progress line (engine-free: the line is made from the pass's own account, no
-YADE): the tool's position against its end and an ETA from the traverse's wall time so far."""
+"""Engine-free checks of the recoater pass: its progress line (made from the pass's own account, no
+YADE) shows the tool's position against its end and an ETA from the traverse's wall time so far; a
+scene that leaves no window to measure the layer in is refused before the run."""
 import os
 import time
 
@@ -39,3 +40,17 @@ def test_the_progress_line_comes_at_most_once_per_interval():
     for _ in range(3):
         pass_._progress(run)
     assert len(run.lines) == 1 and "ETA unknown" in run.lines[0]  # nothing travelled yet: no pace to go by
+
+
+def test_a_scene_with_no_measurement_window_is_refused_before_the_run():
+    import pytest
+
+    from yadelib.config import ConfigError
+    from yadelib.recoater import check_runnable
+
+    roller = load_scene(os.path.join(ROOT, "experiments", "scenes", "spread_small_roller.toml"))
+    check_runnable(roller)
+    # window x = 405 um (start 105 + radius 100 + a width 200) to 400 um (plate 600 less a width)
+    short = roller.with_overrides({"plate.length_x": 600e-6, "insertion.x_max": 590e-6, "recoater.x_end": 800e-6})
+    with pytest.raises(ConfigError, match=r"plate\.length_x.*no window"):
+        check_runnable(short)

@@ -34,8 +34,8 @@ body ids of the tool, the plate and a dosing column, the collector's particles, 
 of the supply and the VTK frame count; ``restore`` hands the per-step account back to the pass.
 A checkpointed run passes through YADE's save/load at every check (``Deposition.round_trip``),
 so a resumed pass is bit-identical to the checkpointed run not interrupted (``tests/test_recoater.py``:
-a blade's pass killed halfway through the traverse; the roller's state is the same plus its
-turning axis, kept in YADE's file, and is not tested apart).  An earlier attempt saw
+a blade's pass killed halfway through the traverse; a roller's, whose turning axis is kept in
+YADE's file, was checked once the same way: reports/spreading/yade_small.md).  An earlier attempt saw
 the 750-sphere column of spread_small fail to settle with the reloads (KE* 3-5e-3 where the run
 without them went below 1e-3), before retired bodies were moved out of the collider's reach
 (``engine.retire_bodies``); with that, its supply settles with the reloads too
@@ -368,6 +368,12 @@ def check_runnable(scene, checkpointed=False):
 
     if scene.recoater is None:
         raise ConfigError("recoater", None, "a spreading run needs a [recoater] section")
+    x0, x1 = spreading.layer_window(scene)
+    if not x0 < x1:
+        raise ConfigError("plate.length_x", scene.plate.length_x,
+                          f"leaves no window to measure the layer in: the plate behind the tool's start less a tool "
+                          f"width at each end spans x = {x0:.4g} to {x1:.4g} m; lengthen the plate or start the tool "
+                          "nearer x = 0")
     if scene.plate.kind == "bed" and checkpointed:
         raise ConfigError("plate.kind", "bed", "is not checkpointed yet: leave out --checkpoint-every, or use a "
                                                "'smooth' or 'rough' plate")
