@@ -476,8 +476,12 @@ def spreading_run(scene, out_dir=None, *, vtk=True, progress=True, log=None, lim
     ``resume``: go on from out_dir's checkpoint (``Deposition.resume``, which refuses a scene that
     differs from the checkpoint's)."""
     from . import deposition
+    from .config import ConfigError
 
     check_runnable(scene, checkpointed=bool(checkpoint_every))
+    if scene.recoater.layers > 1:
+        raise ConfigError("recoater.layers", scene.recoater.layers, "one pass spreads one layer: several are run by "
+                                                                    "spread_layers (experiments/spread.py)")
     vtk_dir = os.path.join(out_dir, "vtk") if out_dir and vtk else None
     supply = os.path.join(out_dir, "supply.npz") if out_dir else None
     bed = scene.plate.kind == "bed"
