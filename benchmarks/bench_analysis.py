@@ -1,6 +1,8 @@
 """Speed of analysis.measure on large beds, and accuracy of the sphere-box quadrature.
 
-    OMP_NUM_THREADS=1 /usr/bin/python3 benchmarks/bench_analysis.py [--sizes 10000 100000]
+    OMP_NUM_THREADS=1 /usr/bin/python3 benchmarks/bench_analysis.py [--sizes 10000 100000] [--json F]
+    OMP_NUM_THREADS=1 nice -n 10 /usr/bin/python3 benchmarks/bench_analysis.py --sizes 100000 1000000 \
+        --json reports/scale/analysis_cost.json      # the 1e5 and 1e6 figures of reports/scale/README.md
 
 Beds: the reference PSD (35-65 um) on a jittered FCC lattice of packing fraction about 0.6,
 periodic in x, y (and the same walled, where spheres on the window's edges need the
@@ -11,6 +13,7 @@ quarter of them on the degenerate grid of quarter radii: touching faces, on edge
 fraction of the sphere volume.  Prints one line per figure.
 """
 import argparse
+import json
 import os
 import sys
 import time
@@ -27,6 +30,7 @@ from analysis.packing import PackingFraction, bulk_window  # noqa: E402
 from analysis.pair_correlation import PairCorrelation  # noqa: E402
 from analysis.profiles import PackingProfile  # noqa: E402
 from yadelib.bed import Bed  # noqa: E402
+from yadelib.fileio import atomic_write  # noqa: E402
 
 
 def jittered_bed(n, periodic=True, seed=0):
@@ -50,11 +54,21 @@ def jittered_bed(n, periodic=True, seed=0):
                periodic=[periodic, periodic, False])
 
 
+TIMES = []  # (label, wall s, CPU s) of the last bed, for --json
+
+
 def timed(label, fn):
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     out = fn()
-    print(f"  {label:<28s} {time.perf_counter() - t:8.2f} s", flush=True)
+    wall, cpu = time.perf_counter() - t, time.process_time() - c
+    print(f"  {label:<28s} {wall:8.2f} s ({cpu:.2f} s CPU)", flush=True)
+    TIMES.append((label, wall, cpu))
     return out
+
+
+def peak_rss():
+    with open("/proc/self/status") as fh:
+        return next(int(line.split()[1]) * 1024 for line in fh if line.startswith("VmHWM"))
 
 
 def quadrature_error():
@@ -78,12 +92,15 @@ def quadrature_error():
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--sizes", type=int, nargs="+", default=[10000, 100000])
+    parser.add_argument("--json", default=None, help="also write the timings (wall and CPU s per step, peak RSS) here")
     args = parser.parse_args()
+    records = []
     print(f"sphere_box_volume quadrature (order {volumes.BOX_QUADRATURE_ORDER}): max error "
           f"{quadrature_error():.2e} of the sphere volume")
     for n in args.sizes:
         for periodic in (True, False):
             bed = jittered_bed(n, periodic)
+            TIMES.clear()
             print(f"N = {bed.n}, {'periodic x, y' if periodic else 'walled'}:")
             w = timed("bulk window", lambda: bulk_window(bed))
             timed("packing fraction", lambda: PackingFraction(w).compute(bed))
@@ -93,6 +110,12 @@ def main():
             a = timed("analyse (all of measure)", lambda: analyse(bed))
             print(f"  phi = {a.numbers['packing_fraction']:.4f}, Z = {a.numbers['coordination_number_mean']:.2f}, "
                   f"n_bulk = {a.numbers['n_bulk']}")
+            records.append({"n_particles": int(bed.n), "periodic": periodic, "load_at_start": os.getloadavg()[0],
+                            "steps": [{"step": k, "wall_s": w, "cpu_s": c} for k, w, c in TIMES],
+                            "peak_rss_bytes_so_far": peak_rss()})
+    if args.json:
+        atomic_write(args.json, json.dumps({"command": " ".join(["OMP_NUM_THREADS=1 nice -n 10 /usr/bin/python3"] + sys.argv),
+                                            "beds": records}, indent=1) + "\n")
 
 
 if __name__ == "__main__":
