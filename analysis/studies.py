@@ -107,7 +107,8 @@ DERIVED = {"psd_width": (psd_width, "PSD width s.d./mean (number basis) [-]"),
 
 # last part of a scene field -> axis label
 FIELD_LABELS = {"friction": "friction coefficient \u03bc", "restitution": "coefficient of restitution e",
-                "youngs_modulus": "Young's modulus E [Pa]"}
+                "youngs_modulus": "Young's modulus E [Pa]", "speed": "traverse speed [m/s]",
+                "gap": "gap above the plate [m]"}
 
 
 SYMBOLS = {"friction": "\u03bc", "restitution": "e", "youngs_modulus": "E", "psd_width": "s.d./mean",
