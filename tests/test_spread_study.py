@@ -1,5 +1,6 @@
 """A spreading study (experiments/study.py over a table whose scene has a [recoater]): each row is
-measured by its spread layer (analysis/spread_studies.py), not by a poured bed's bulk numbers."""
+measured by its spread layer (analysis/spread_studies.py), not by a poured bed's bulk numbers;
+a row of such a table runs one pass through yade-batch (yadelib.batchrun)."""
 import csv
 import json
 import math
@@ -7,6 +8,7 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from yadelib.batchrun import row_folder
@@ -69,3 +71,34 @@ def test_a_spreading_table_is_measured_by_its_layers_and_their_accounting(tmp_pa
     assert "layer_packing_fraction_mean" in head and "surface_rq_std" in head and "packing_fraction_mean" not in head
     page = (report / "index.html").read_text()
     assert "analysis.spreading.layer_metrics" in page and "coverage" in page
+
+
+def test_a_spreading_row_runs_one_pass_through_yade_batch(tmp_path):
+    """One row of a tiny spreading scene (60 spheres): the row's bed is the spread layer with the
+    pass's record, and the study reports its layer."""
+    out, logs, report = tmp_path / "runs", tmp_path / "logs", tmp_path / "report"
+    tiny = {"box__length_x": 900e-6, "box__length_y": 150e-6, "box__height": 1.0e-3, "insertion__x_min": 110e-6,
+            "insertion__x_max": 400e-6, "insertion__z_bottom": 250e-6, "insertion__z_top": 550e-6,
+            "insertion__group_size": 30, "insertion__target_value": 60, "plate__length_x": 600e-6,
+            "recoater__x_end": 700e-6, "recoater__speed": 0.1, "stopping__max_time": 0.06}
+    table = tmp_path / "tiny.table"
+    write_table(table, ["description", "scene", "out", "allow_not_settled"] + list(tiny),
+                [["tiny", f"'{SPREAD_SMALL}'", f"'{out}'", True] + list(tiny.values())])
+    res = subprocess.run([sys.executable, os.path.join(ROOT, "experiments", "study.py"), str(table), "--report",
+                          str(report), "--run", "-j", "1", "--logs", str(logs), "--x", "recoater.speed"],
+                         capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert res.returncode == 0, res.stdout + res.stderr
+    (row,) = json.loads((report / "study.json").read_text())["rows"]
+    assert row["state"] == "ok" and row["x"] == [0.1]
+    n = row["numbers"]
+    assert n["particles_on_plate"] > 0 and n["particles_past_far_edge"] > 0 and n["tool_work_j"] > 0
+    assert 0 < n["coverage"] <= 1 and 0 < n["layer_packing_fraction"] < 0.74 and n["run_cpu_s"] > 0
+    folder = os.path.join(ROOT, row["folder"])
+    assert os.path.exists(os.path.join(folder, "supply.npz")) and not os.path.exists(os.path.join(folder, "vtk"))
+    from yadelib.bed import Bed
+
+    bed = Bed.load(os.path.join(folder, "bed.npz"))
+    (stage,) = bed.provenance["extra"]["stages"]
+    assert stage["stage"] == "recoater" and stage["phase"] == "done"
+    assert stage["particles_in"] == 60 == bed.n + stage["particles_past_edge"]  # the bed: on the plate + in front
+    assert np.all(np.mod(bed.positions[:, 0], bed.box_lengths[0]) <= 600e-6)
