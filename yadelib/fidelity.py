@@ -52,8 +52,10 @@ Two scenes were outside, each caught by a **fallback** rule (``fallback_reason``
 preset then runs the scene at its reference settings, and the record says why): mono-sized
 frictionless spheres (the fast beds crystallise, Δφ +0.08, ΔZ +3.5): every material mu < 0.1;
 the PA12/glass mixture (not softened, ΔZ -0.49): the impact overlap as written > 3.7 % of d_min.
-Coarse glass and the metal powder show ΔZ -0.2..-0.4 with the reference settings also off
-(-0.2, -0.1; one seed): the KE* threshold, not a rule of the preset; not resolved.
+Made again with 3 seeds (reports/fidelity/README.md): fast inside in the mean on the reference
+bench and coarse glass (seed scatter of the same order as the budget), the metal powder
+unresolved (31-41 spheres in its window); on the two fallback scenes the reference settings are
+off themselves (the mixture Δφ -0.007; frictionless beds crystallise or not by chance).
 
 Engine-free; config applies the settings (``config.Fidelity``).
 """
