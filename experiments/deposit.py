@@ -80,18 +80,9 @@ def main(argv=None):
         from yadelib import distributed as mpi_run
 
         return mpi_run.serve(scene)
-    try:
-        lock = prepare_and_lock(args.out)  # before the first step; held until the process ends
-        if args.resume:
-            deposition.read_checkpoint(args.out)  # a finished run or no checkpoint: said before YADE starts
-        else:
-            refuse_used_folder(args.out, deposition)
-    except deposition.RunFinished as exc:
-        print(exc, file=sys.stderr)
-        return EXIT[exc.status]
-    except (ConfigError, OutputFolderError, deposition.ResumeError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    lock, code = open_run_folder(args.out, args.resume, deposition)
+    if lock is None:
+        return code
     if distributed and ranks.world_size() == 1:  # checked here: now the same command on N MPI processes
         lock.release()
         command = ranks.mpirun_command(scene.checks.ranks) + [sys.executable, os.path.join(HERE, "deposit.py")] + argv
@@ -117,6 +108,26 @@ def main(argv=None):
     finish_run(bed, args.out)
     lock.release()
     return EXIT[bed.status]
+
+
+def open_run_folder(out, resume, deposition):
+    """Check, create and lock the output folder before the first step (the lock is held until the
+    process ends) and, with ``resume``, read its checkpoint.  Returns ``(lock, None)``, or
+    ``(None, exit code)`` once the reason is printed: a finished run's status on --resume, 2 for
+    a folder or checkpoint that cannot be used."""
+    try:
+        lock = prepare_and_lock(out)
+        if resume:
+            deposition.read_checkpoint(out)  # a finished run or no checkpoint: said before YADE starts
+        else:
+            refuse_used_folder(out, deposition)
+    except deposition.RunFinished as exc:
+        print(exc, file=sys.stderr)
+        return None, EXIT[exc.status]
+    except (ConfigError, OutputFolderError, deposition.ResumeError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return None, 2
+    return lock, None
 
 
 def refuse_used_folder(out, deposition):

@@ -36,10 +36,9 @@ HERE = os.path.dirname(os.path.abspath(sys.argv[0] if sys.argv[0].endswith(".py"
 sys.path.insert(0, os.path.dirname(HERE))
 sys.path.insert(0, HERE)
 
-from deposit import EXIT, refuse_used_folder  # noqa: E402
+from deposit import EXIT, open_run_folder  # noqa: E402
 from experiments_common import command_scene  # noqa: E402
 from yadelib.config import ConfigError, spreading_warnings  # noqa: E402
-from yadelib.fileio import OutputFolderError, prepare_and_lock  # noqa: E402
 from yadelib.spreading import write_layer_json  # noqa: E402
 
 
@@ -99,18 +98,9 @@ def main(argv=None):
     scene = command_scene(args.scene, args.set, check=runnable(bool(args.checkpoint_every)))
     for warning in spreading_warnings(scene):
         print(f"warning: {warning}", file=sys.stderr)
-    try:
-        lock = prepare_and_lock(args.out)
-        if args.resume:
-            deposition.read_checkpoint(args.out)  # a finished run or no checkpoint: said before YADE starts
-        else:
-            refuse_used_folder(args.out, deposition)
-    except deposition.RunFinished as exc:
-        print(exc, file=sys.stderr)
-        return EXIT[exc.status]
-    except (ConfigError, OutputFolderError, deposition.ResumeError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    lock, code = open_run_folder(args.out, args.resume, deposition)
+    if lock is None:
+        return code
     if scene.recoater.layers > 1:
         if args.resume:
             print(f"error: --resume: a run of recoater.layers = {scene.recoater.layers} is not checkpointed yet",
