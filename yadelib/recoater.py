@@ -144,9 +144,7 @@ class RecoaterPass(Stage):
             # getting no contact)
             (back, front), top = spreading.column_walls(self.scene)
             for x in (back[1], front[0]):
-                base = self._column_base(run, x)
-                self.column_ids += self._facets(run, geometry.rectangle_triangles(
-                    (x, 0.0, base), (0.0, 0.0, top - base), (0.0, box.length_y, 0.0), self._piece_limit()))
+                self.column_ids += _wall(run.ys, self.scene, x, self._column_base(run, x), top)
         self._build_tool(run)
 
     def _column_base(self, run, x) -> float:
@@ -159,29 +157,11 @@ class RecoaterPass(Stage):
         d_min = powder_diameter_bounds(self.scene.powder)[0]
         return max(self.column_base, float(np.max(pos[cut, 2] + radii[cut])) + 1e-3 * d_min if cut.any() else 0.0)
 
-    def _piece_limit(self):
-        box = self.scene.box
-        return PERIOD_FRACTION * np.array([box.length_x, box.length_y, box.height])
-
-    def _facets(self, run, triangles) -> list:
-        """Body ids of fixed facets of the wall material, one per triangle [m]."""
-        from yade import utils
-
-        from . import engine
-
-        mat = run.ys.material_ids[self.scene.box.wall_material]
-        bodies = []
-        for tri in triangles:
-            b = utils.facet([tuple(map(float, v)) for v in tri], fixed=True, material=mat, wire=True)
-            b.state.mass = engine.WALL_MASS
-            bodies.append(b)
-        return list(engine.O.bodies.append(bodies))
-
     def _build_tool(self, run):
         d_min = powder_diameter_bounds(self.scene.powder)[0]
-        self.tool_ids = self._facets(run, geometry.recoater_triangles(
+        self.tool_ids = _facets(run.ys, self.scene, geometry.recoater_triangles(
             self.tool, self.tool.x_start, self.bottom, spreading.tool_top(self.scene), self.scene.box.length_y,
-            self._piece_limit(),
+            _piece_limit(self.scene),
             segment_length=d_min / 2))
 
     def every_chunk(self, run) -> None:
@@ -385,8 +365,6 @@ def bed_plate_scene(scene):
     width), N = plate area x (bed_height + d_max) x insertion.assumed_packing_fraction / the mean
     particle volume, from above the bed that many make (insertion.z_bottom, or bed_height + 3 d_max if
     higher, the insertion's thickness kept)."""
-    import math as _math
-
     from .config import scene_from_dict
     from .psd import mixture_mean_particle_volume
 
@@ -395,7 +373,7 @@ def bed_plate_scene(scene):
     data = scene.to_dict()
     for key in ("plate", "supply", "recoater"):
         data.pop(key, None)
-    n = _math.ceil(plate.length_x * scene.box.length_y * (plate.bed_height + d_max) * ins.assumed_packing_fraction
+    n = math.ceil(plate.length_x * scene.box.length_y * (plate.bed_height + d_max) * ins.assumed_packing_fraction
                    / mixture_mean_particle_volume(scene.powder))
     z_bottom = max(ins.z_bottom, plate.bed_height + 3 * d_max)
     data["insertion"].update(x_min=0.0, x_max=plate.length_x, target_kind="particles", target_value=n,
@@ -404,21 +382,33 @@ def bed_plate_scene(scene):
     return scene_from_dict(data)
 
 
-def _wall(ys, scene, x, z0, z1):
-    """Body ids of fixed facets of the wall material filling the plane x [m] from z0 to z1 [m] across
-    the width (pieces below PERIOD_FRACTION of the period)."""
+def _piece_limit(scene):
+    """The largest extent [m] of one facet along x, y, z: PERIOD_FRACTION of the period."""
+    box = scene.box
+    return PERIOD_FRACTION * np.array([box.length_x, box.length_y, box.height])
+
+
+def _facets(ys, scene, triangles) -> list:
+    """Body ids of fixed facets of the scene's wall material, one per triangle [m]."""
     from yade import utils
 
     from . import engine
 
-    box, mat = scene.box, ys.material_ids[scene.box.wall_material]
+    mat = ys.material_ids[scene.box.wall_material]
     bodies = []
-    for tri in geometry.rectangle_triangles((x, 0.0, z0), (0.0, 0.0, z1 - z0), (0.0, box.length_y, 0.0),
-                                            PERIOD_FRACTION * np.array([box.length_x, box.length_y, box.height])):
+    for tri in triangles:
         b = utils.facet([tuple(map(float, v)) for v in tri], fixed=True, material=mat, wire=True)
         b.state.mass = engine.WALL_MASS
         bodies.append(b)
     return list(engine.O.bodies.append(bodies))
+
+
+def _wall(ys, scene, x, z0, z1):
+    """Body ids of fixed facets of the wall material filling the plane x [m] from z0 to z1 [m] across
+    the width (pieces below PERIOD_FRACTION of the period): a dosing column's wall, a bed plate's
+    chamber."""
+    return _facets(ys, scene, geometry.rectangle_triangles((x, 0.0, z0), (0.0, 0.0, z1 - z0),
+                                                           (0.0, scene.box.length_y, 0.0), _piece_limit(scene)))
 
 
 def deposit_bed_plate(scene, out_dir=None, *, progress=True, log=None, limits=None):
