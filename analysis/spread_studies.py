@@ -5,8 +5,8 @@ Each finished row's bed is the spread layer; its numbers are those of
 ``analysis.spreading.layer_metrics`` over the measurement window the caller gives (the plate
 less one tool width at each end: ``yadelib.spreading.layer_window``, which ``experiments/study.py``
 passes), plus the pass's particle accounting, the tool's work and the run's cost from the bed's
-provenance (the recoater stage's record).  ``SPREAD`` is the :class:`analysis.studies.Measures`
-of such a study: the four panels are layer packing fraction, coverage, surface roughness Rq and
+provenance (the recoater stage's record).  ``spread_measures(window)`` gives the
+:class:`analysis.studies.Measures` of such a study: the four panels are layer packing fraction, coverage, surface roughness Rq and
 mass per area against the varied parameter.
 """
 from __future__ import annotations
@@ -40,12 +40,18 @@ TABULATED = tuple(k for k, _, _ in PLOTTED) + (
 UNITS = {k: v[0] for k, v in {**LAYER_QUANTITIES, **PASS_QUANTITIES}.items()}
 
 
+def recoater_record(bed) -> dict:
+    """The recoater stage's record in ``bed.provenance`` (``extra.stages``), as the pass left it
+    when the bed was saved; empty where the bed holds none."""
+    stages = ((bed.provenance or {}).get("extra") or {}).get("stages") or []
+    return next((s for s in stages if s.get("stage") == "recoater"), {})
+
+
 def pass_numbers(bed) -> dict:
     """The accounting, the tool's work [J] and the run's CPU time [s] from the recoater stage's
     record in ``bed.provenance`` (empty where the bed holds none)."""
     prov = bed.provenance or {}
-    stages = (prov.get("extra") or {}).get("stages") or []
-    rec = next((s for s in stages if s.get("stage") == "recoater"), {})
+    rec = recoater_record(bed)
     out = {k: rec[k] for k in PASS_QUANTITIES if k in rec}
     if "work_j" in rec:
         out["tool_work_j"] = rec["work_j"]

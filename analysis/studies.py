@@ -56,7 +56,7 @@ class Measures:
     (None: ``analysis.measure.measure`` of the bed), the four ``plotted`` panels (key, axis
     label, scale), the ``tabulated`` keys (the plotted first), ``units`` {key: unit} (None: those
     of ``analysis.measure.QUANTITIES``), ``overlays`` (the g(r) and phi(z) figures of a poured
-    bed) and the report's ``description`` (HTML) of the numbers.  ``BED`` is a deposition's; ``analysis.spread_studies.SPREAD`` a spread layer's."""
+    bed) and the report's ``description`` (HTML) of the numbers.  ``BED`` is a deposition's; ``analysis.spread_studies.spread_measures`` gives a spread layer's."""
     plotted: tuple = PLOTTED
     tabulated: tuple = TABULATED
     numbers: object = None

@@ -58,8 +58,9 @@ def runnable(checkpointed=False):
     return check
 
 
-def measure_layer(bed, scene, run, pass_):
-    """(layer record for layer.json, LayerAnalysis)."""
+def measure_layer(bed, scene, run):
+    """(layer record for layer.json, LayerAnalysis); ``run``: the Deposition (its supply's radii)."""
+    from analysis.spread_studies import recoater_record
     from analysis.spreading import layer_analysis
     from yadelib.spreading import layer_window
 
@@ -67,7 +68,7 @@ def measure_layer(bed, scene, run, pass_):
                         supply_radii=run.radii)
     record = dict(la.metrics)
     # the pass's record as the bed was saved (a later layer's pass changes the simulation afterwards)
-    rec = bed.provenance["extra"]["stages"][0]
+    rec = recoater_record(bed)
     record.update({k: v for k, v in rec.items() if k.startswith("particles_") or k in ("conserved", "lower_layers_collected")})
     p = bed.provenance
     record.update({"status": bed.status, "engine": "yade", "phase": rec["phase"], "tool": rec["tool"], "plate": rec["plate"], "supply": rec["supply"],
@@ -112,7 +113,7 @@ def main(argv=None):
     from yadelib.recoater import spreading_run
 
     try:
-        run, pass_ = spreading_run(scene, args.out, vtk=not args.no_vtk, checkpoint_every=args.checkpoint_every,
+        run, _ = spreading_run(scene, args.out, vtk=not args.no_vtk, checkpoint_every=args.checkpoint_every,
                                    resume=args.resume)
     except (deposition.ResumeError, ConfigError) as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -122,7 +123,7 @@ def main(argv=None):
     except deposition.UnstableRun as exc:
         print(f"UNSTABLE: {exc}\n(state so far saved in {args.out}/bed.npz)", file=sys.stderr)
         return 4
-    record, la = measure_layer(bed, scene, run, pass_)
+    record, la = measure_layer(bed, scene, run)
     write_layer_json(args.out, record)
     write_report(args.out, bed, la)
     print(json.dumps({k: record.get(k) for k in (
@@ -151,10 +152,10 @@ def spread_many(scene, out, vtk=True):
         return 4
     thickness = layer_thickness(scene)
     records = []
-    for k, (bed, run, pass_) in enumerate(results):
+    for k, (bed, run, _) in enumerate(results):
         ls = layer_scene(scene, k)
         sub = os.path.join(out, f"layer_{k + 1:02d}")
-        record, la = measure_layer(bed, ls, run, pass_)
+        record, la = measure_layer(bed, ls, run)
         own = layer_metrics(bed.subset(bed.layers == k), plate_height=ls.plate_height, gap=thickness,
                             x_range=layer_window(ls))
         record.update({"layer": k + 1, "platform_lowered_m": k * thickness, "own_mass_per_area": own["mass_per_area"],

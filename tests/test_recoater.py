@@ -227,7 +227,7 @@ def test_a_pass_killed_mid_traverse_and_resumed_ends_with_the_layer_of_the_run_n
     for key in ("phase", "travelled_m", "tool_x_m", "work_j", "traverse_simulated_s", "particles_in",
                 "particles_on_plate", "particles_in_front", "particles_past_far_edge", "particles_past_back_edge"):
         assert got_stage[key] == ref_stage[key], key
-    expected, _ = measure_layer(bed, scene, run, pass_)
+    expected, _ = measure_layer(bed, scene, run)
     layer = json.loads((killed / "layer.json").read_text())
     for key in ("layer_packing_fraction", "layer_packing_fraction_sd", "coverage", "surface_rq", "mass_per_area",
                 "particles_in", "particles_on_plate", "particles_in_front", "particles_past_edge", "tool_work_j"):
