@@ -31,6 +31,7 @@ from analysis.pair_correlation import PairCorrelation  # noqa: E402
 from analysis.profiles import PackingProfile  # noqa: E402
 from yadelib.bed import Bed  # noqa: E402
 from yadelib.fileio import atomic_write  # noqa: E402
+from yadelib.provenance import peak_resident_set_bytes  # noqa: E402
 
 
 def jittered_bed(n, periodic=True, seed=0):
@@ -64,11 +65,6 @@ def timed(label, fn):
     print(f"  {label:<28s} {wall:8.2f} s ({cpu:.2f} s CPU)", flush=True)
     TIMES.append((label, wall, cpu))
     return out
-
-
-def peak_rss():
-    with open("/proc/self/status") as fh:
-        return next(int(line.split()[1]) * 1024 for line in fh if line.startswith("VmHWM"))
 
 
 def quadrature_error():
@@ -112,7 +108,7 @@ def main():
                   f"n_bulk = {a.numbers['n_bulk']}")
             records.append({"n_particles": int(bed.n), "periodic": periodic, "load_at_start": os.getloadavg()[0],
                             "steps": [{"step": k, "wall_s": w, "cpu_s": c} for k, w, c in TIMES],
-                            "peak_rss_bytes_so_far": peak_rss()})
+                            "peak_rss_bytes_so_far": peak_resident_set_bytes()})
     if args.json:
         atomic_write(args.json, json.dumps({"command": " ".join(["OMP_NUM_THREADS=1 nice -n 10 /usr/bin/python3"] + sys.argv),
                                             "beds": records}, indent=1) + "\n")

@@ -50,6 +50,7 @@ for p in (ROOT, os.path.join(ROOT, "benchmarks")):
 import numpy as np  # noqa: E402
 
 from yadelib.fileio import atomic_write  # noqa: E402
+from yadelib.provenance import peak_resident_set_bytes  # noqa: E402
 
 PY = "/usr/bin/python3"
 OUT = os.path.join(ROOT, "results", "bench", "locality")
@@ -107,13 +108,7 @@ def steps_point(bed_path, kx, ky, order, sorted_interactions):
             "steps": n, "cpu_time_s": cpu, "wall_time_s": wall, "s_per_particle_step": cpu / (n * N),
             "interactions_per_particle": len(O.interactions) / N, "contacts_per_particle": O.interactions.countReal() / N,
             "collider_runs": collider.numAction - runs0, "ns_per_particle_step": _per_engine(O, n, N),
-            "yade_threads": engine.yade_threads(), "peak_rss_bytes": peak_rss(), **build}
-
-
-def peak_rss():
-    """Peak resident set [B] of this process (VmHWM)."""
-    with open("/proc/self/status") as fh:
-        return next(int(line.split()[1]) * 1024 for line in fh if line.startswith("VmHWM"))
+            "yade_threads": engine.yade_threads(), "peak_rss_bytes": peak_resident_set_bytes(), **build}
 
 
 def collider_point(factor, sim_time, target_interv, out_dir):

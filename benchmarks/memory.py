@@ -39,16 +39,12 @@ for p in (ROOT, os.path.join(ROOT, "benchmarks")):
 import numpy as np  # noqa: E402
 
 from yadelib.fileio import atomic_write  # noqa: E402
+from yadelib.provenance import peak_resident_set_bytes  # noqa: E402
 
 PY = "/usr/bin/python3"
 OUT = os.path.join(ROOT, "results", "bench", "memory")
 NODES = {"24 GB (this machine)": 24e9, "256 GB node": 256e9}
 USABLE = 0.9  # of a node's memory, the rest for the system
-
-
-def vm_hwm():
-    with open("/proc/self/status") as fh:
-        return next(int(line.split()[1]) * 1024 for line in fh if line.startswith("VmHWM"))
 
 
 def yade_point(bed, kx, ky):
@@ -62,7 +58,7 @@ def yade_point(bed, kx, ky):
     ys.add_spheres(pos[order], rad[order], [names[k] for k in order])
     engine.O.run(20, True)
     O = engine.O
-    return {"engine": "yade", "n_particles": len(rad), "peak_rss_bytes": vm_hwm(),
+    return {"engine": "yade", "n_particles": len(rad), "peak_rss_bytes": peak_resident_set_bytes(),
             "interactions_per_particle": len(O.interactions) / len(rad),
             "contacts_per_particle": O.interactions.countReal() / len(rad)}
 

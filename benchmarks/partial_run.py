@@ -25,11 +25,7 @@ sys.path.insert(0, ROOT)
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from yadelib.fileio import atomic_write  # noqa: E402
-
-
-def vm_hwm():
-    with open("/proc/self/status") as fh:
-        return next(int(line.split()[1]) * 1024 for line in fh if line.startswith("VmHWM"))
+from yadelib.provenance import peak_resident_set_bytes  # noqa: E402
 
 
 def main():
@@ -64,7 +60,7 @@ def main():
            "cpu_in_driver_s": cpu - in_yade[0], "s_per_particle_step": cpu / dep.particle_steps,
            "yade_s_per_particle_step": in_yade[0] / dep.particle_steps,
            "collider_runs": int(O.engines[1].numAction), "interactions_per_particle_end": len(O.interactions) / max(n, 1),
-           "contacts_per_particle_end": O.interactions.countReal() / max(n, 1), "peak_rss_bytes": vm_hwm(),
+           "contacts_per_particle_end": O.interactions.countReal() / max(n, 1), "peak_rss_bytes": peak_resident_set_bytes(),
            "load_end": os.getloadavg()[0], "command": " ".join(["nice -n 10 /usr/bin/python3"] + sys.argv)}
     atomic_write(os.path.join(a.out, "partial.json"), json.dumps(rec, indent=1) + "\n")
     print(json.dumps(rec, indent=1))

@@ -56,6 +56,12 @@ def git_commit() -> str:
         return "unknown"
 
 
+def peak_resident_set_bytes() -> int:
+    """Peak resident set [B] of this process so far (Linux ``VmHWM`` of /proc/self/status)."""
+    with open("/proc/self/status") as fh:
+        return next(int(line.split()[1]) * 1024 for line in fh if line.startswith("VmHWM"))
+
+
 def _count(key, value, low):
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
         raise ProvenanceError(f"provenance '{key}' = {value!r}: must be an integer >= {low}")
