@@ -370,7 +370,6 @@ def make_report(out=CACHE, report=REPORT, seeds=SEEDS):
 
 # --------------------------------------------------------------------------- paired times
 
-PAIRED = os.path.join(CACHE, "paired.json")
 PAIRED_SCENES = SCENES + ("reference",)
 """The scenes of the paired time ratio: the validation's and the full reference (1600 spheres,
 ``reference_fast.toml`` against LAMMPS on ``reference.toml``)."""
@@ -450,13 +449,12 @@ def paired_rows(out=CACHE):
         if not ps:
             continue
         med = lambda f: float(np.median([f(p) for p in ps]))  # noqa: E731
+        ratios = [p["yade"]["process_cpu_time_s"] / p["lammps"]["process_cpu_time_s"] for p in ps]
         rows.append({
             "scene": name, "pairs": len(ps),
             "yade_cpu": med(lambda p: p["yade"]["process_cpu_time_s"]),
             "lammps_cpu": med(lambda p: p["lammps"]["process_cpu_time_s"]),
-            "ratio": med(lambda p: p["yade"]["process_cpu_time_s"] / p["lammps"]["process_cpu_time_s"]),
-            "ratio_min": min(p["yade"]["process_cpu_time_s"] / p["lammps"]["process_cpu_time_s"] for p in ps),
-            "ratio_max": max(p["yade"]["process_cpu_time_s"] / p["lammps"]["process_cpu_time_s"] for p in ps),
+            "ratio": float(np.median(ratios)), "ratio_min": min(ratios), "ratio_max": max(ratios),
             "whole_ratio": med(lambda p: p["yade"]["whole_process_cpu_s"] / p["lammps"]["whole_process_cpu_s"]),
             "yade_deposition_cpu": med(lambda p: p["yade"]["cpu_time_s"]),
             "lammps_deposition_cpu": med(lambda p: p["lammps"]["cpu_time_s"]),
