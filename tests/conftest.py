@@ -223,3 +223,10 @@ def synthetic_bed(scene, rng_seed, status="settled"):
     bed.scene = scene.to_dict()
     bed.status = status
     return bed
+
+
+def write_table(path, header, rows):
+    """A yade-batch table at ``path`` (a pathlib.Path): the ``header`` names, then one line per row,
+    columns two spaces apart."""
+    lines = ["  ".join(header)] + ["  ".join(str(v) for v in row) for row in rows]
+    path.write_text("\n".join(lines) + "\n")

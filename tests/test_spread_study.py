@@ -15,16 +15,12 @@ from yadelib.batchrun import row_folder
 from yadelib.config import load_scene
 from yadelib.synthetic import lattice_bed
 
-from conftest import ROOT
+from conftest import ROOT, write_table
 
 pytestmark = pytest.mark.yade  # the tables are read with yade.utils.TableParamReader
 
 SPREAD_SMALL = os.path.join(ROOT, "experiments", "scenes", "spread_small.toml")
 R = 25e-6
-
-
-def write_table(path, header, rows):
-    path.write_text("\n".join("  ".join(str(v) for v in row) for row in [header] + rows) + "\n")
 
 
 def made_up_layer(scene, keep_fraction, on_plate, cpu):

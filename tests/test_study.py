@@ -23,7 +23,7 @@ from yadelib import batchrun
 from yadelib.batchrun import row_folder
 from yadelib.config import load_scene
 
-from conftest import ROOT, synthetic_bed
+from conftest import ROOT, synthetic_bed, write_table
 
 SMALL = os.path.join(ROOT, "tests", "scenes", "small.toml")
 FRICTION = "materials.PA12_soft.friction"
@@ -36,11 +36,6 @@ def collect(table, out=None, xs=None):
     records, table_xs = batchrun.collect(str(table), out=out)
     xs = list(xs or table_xs or batchrun.varied_columns([r.row for r in records]))
     return studies.study_rows(records, xs), xs
-
-
-def write_table(path, header, rows):
-    lines = ["  ".join(header)] + ["  ".join(str(v) for v in row) for row in rows]
-    path.write_text("\n".join(lines) + "\n")
 
 
 @pytest.fixture
