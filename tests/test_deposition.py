@@ -205,15 +205,17 @@ def test_random_placement_never_overlaps_and_defers_what_does_not_fit():
     assert np.all(pos[:, 2] - r >= 0) and np.all(pos[:, 2] + r <= 200e-6)
 
 
+LATE = 8
+"""Candidates: a sphere placed only past its first LATE found its place in a crowded volume."""
+
+
 def test_random_placement_takes_the_first_free_candidate_of_its_draw():
     # each sphere draws max_attempts candidates at once and takes the first that overlaps nothing
-    # placed (the same draw and choice whatever block size the test runs in)
-    from yadelib import insertion
-
+    # placed (the same draw and choice whatever neighbour search place_group uses)
     radii = np.random.default_rng(2).choice([17.5e-6, 25e-6, 32.5e-6], 120)
     low, high, per, attempts = np.zeros(3), np.array([200e-6, 200e-6, 260e-6]), np.array([200e-6, 200e-6]), 30
     pos, placed, deferred = place_group(radii, low, high, np.random.default_rng(9), tuple(per), max_attempts=attempts)
-    assert len(deferred) > 0 and len(placed) > insertion.TRIAL_BLOCK  # a crowded group: later blocks are reached
+    assert len(deferred) > 0 and len(placed) > LATE  # a crowded group
     rng = np.random.default_rng(9)
     kept_p, kept_r, later_block = [], [], 0
     for k, r in enumerate(radii):
@@ -229,12 +231,62 @@ def test_random_placement_takes_the_first_free_candidate_of_its_draw():
             assert k in deferred
             continue
         first = free.index(True)
-        later_block += first >= insertion.TRIAL_BLOCK
+        later_block += first >= LATE
         j = list(placed).index(k)
         assert np.array_equal(pos[j], trials[first])
         kept_p.append(trials[first])
         kept_r.append(r)
-    assert later_block > 0  # some sphere found its place only past the first block
+    assert later_block > 0  # some sphere found its place only past its first LATE candidates
+
+
+def brute_force_placement(radii, low, high, rng, per, old_p, old_r, attempts, inset):
+    """place_group's rule tested against every sphere there: each sphere's draw of ``attempts``
+    candidates, the first whose squared minimum-image distance to all spheres is >= (R + R')^2."""
+    kept_p, kept_r, placed, deferred, first_at = list(old_p), list(old_r), [], [], []
+    for k, r in enumerate(radii):
+        pad = np.array([r if inset[0] else 0.0, r if inset[1] else 0.0, r])
+        lo, hi = low + pad, high - pad
+        trials = lo + rng.random((attempts, 3)) * (hi - lo)
+        if not kept_p:
+            free = np.ones(attempts, bool)
+        else:
+            d = trials[:, None, :] - np.array(kept_p)[None, :, :]
+            for ax in range(2):
+                if per[ax] > 0:
+                    d[..., ax] -= per[ax] * np.round(d[..., ax] / per[ax])
+            free = np.all((d ** 2).sum(axis=2) >= (np.array(kept_r)[None, :] + r) ** 2, axis=1)
+        if not free.any():
+            deferred.append(k)
+            continue
+        first = int(np.argmax(free))
+        first_at.append(first)
+        kept_p.append(trials[first])
+        kept_r.append(r)
+        placed.append(k)
+    return np.array(kept_p[len(old_p):]).reshape(-1, 3), placed, deferred, first_at
+
+
+@pytest.mark.parametrize("case", ["periodic", "periodic_narrow", "walled"])
+def test_cell_list_placement_chooses_what_testing_every_sphere_chooses(case):
+    # place_group tests a candidate only against the spheres in its neighbouring cells; the
+    # choice must be the brute-force one, sphere by sphere, with spheres already there (larger
+    # than the group's, some outside the periodic cell or below the volume) and a crowded group
+    gen = np.random.default_rng({"periodic": 3, "periodic_narrow": 4, "walled": 5}[case])
+    width = 110e-6 if case == "periodic_narrow" else 300e-6  # narrow: fewer than 3 cells a side
+    per = np.array([0.0, 0.0]) if case == "walled" else np.array([width, width])
+    inset = (True, True) if case == "walled" else (False, False)
+    low, high = np.array([0.0, 0.0, 100e-6]), np.array([width, width, 260e-6])
+    n_old = 12 if case == "periodic_narrow" else 150
+    old_r = gen.uniform(20e-6, 45e-6, n_old)  # up to 45 um: the cells follow the largest radius present
+    old_p = np.column_stack([gen.uniform(-0.5, 1.5, (n_old, 2)) * width if case != "walled"
+                             else gen.uniform(0, 1, (n_old, 2)) * width, gen.uniform(40e-6, 160e-6, n_old)])
+    radii = gen.choice([17.5e-6, 25e-6, 32.5e-6], 30 if case == "periodic_narrow" else 300)
+    got = place_group(radii, low, high, np.random.default_rng(11), tuple(per), old_p, old_r, 40, inset)
+    ref_p, ref_placed, ref_deferred, first_at = brute_force_placement(
+        radii, low, high, np.random.default_rng(11), per, old_p, old_r, 40, inset)
+    assert list(got[1]) == ref_placed and list(got[2]) == ref_deferred
+    assert np.array_equal(got[0], ref_p)
+    assert len(ref_deferred) > 0 and max(first_at) >= LATE  # crowded: late candidates taken, spheres deferred
 
 
 @pytest.mark.yade

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import psd
-from .geometry import minimum_image
+from .geometry import minimum_image_axis
 
 # Random sequential addition of equal spheres jams near a volume fraction of 0.38; above
 # about 0.3 placement becomes slow and poly-disperse groups start to be split.
@@ -98,8 +98,49 @@ def check_group_fits(scene, group_volume: float):
                           f"insertion volume{walls}")
 
 
-TRIAL_BLOCK = 8
-"""Candidate positions ``place_group`` tests against the placed spheres at once."""
+class _CellList:
+    """Spheres hashed into cubic cells of side >= ``reach`` [m] (wrapped along the axes whose
+    entry of ``periods`` is > 0), so that every sphere within ``reach`` of a point lies in the
+    3 x 3 x 3 cells around the point's cell.  Along a periodic axis of length L the cells are
+    L / floor(L / reach) wide (at least one cell), and a point's cell is taken of its position
+    modulo L; along the other axes (and z) they are ``reach`` wide and unbounded."""
+
+    def __init__(self, reach, periods):
+        reach = float(reach) * (1.0 + 1e-9)  # a pair one reach apart in floating point is still found
+        self.periods = np.zeros(3)
+        self.periods[:len(periods)] = periods
+        self.wrap = self.periods > 0
+        self.count = np.where(self.wrap, np.maximum(np.floor(self.periods / reach), 1), 0).astype(int)
+        self.width = np.where(self.wrap, self.periods / np.maximum(self.count, 1), reach)
+        self.cells = {}
+        # the neighbouring cells' indices along each periodic axis, wrapped, each once
+        self._around = [[sorted({(i - 1) % c, i, (i + 1) % c}) for i in range(c)] if w else None
+                        for w, c in zip(self.wrap, self.count)]
+
+    def index(self, points):
+        """(k, 3) list of the cells (integer triples) of ``points`` (k, 3) [m]."""
+        p = np.array(points, float).reshape(-1, 3)
+        w = self.wrap
+        p[:, w] = np.mod(p[:, w], self.periods[w])
+        i = np.floor(p / self.width).astype(np.int64)
+        i[:, w] = np.minimum(i[:, w], self.count[w] - 1)  # mod can round up to L itself
+        return i.tolist()
+
+    def add(self, points, first_index):
+        for k, key in enumerate(self.index(points)):
+            self.cells.setdefault(tuple(key), []).append(first_index + k)
+
+    def near(self, cell):
+        """Indices of the spheres in the cells around ``cell`` (a triple of :meth:`index`), each once."""
+        axes = [range(i - 1, i + 2) if a is None else a[i] for i, a in zip(cell, self._around)]
+        get, found = self.cells.get, []
+        for x in axes[0]:
+            for y in axes[1]:
+                for z in axes[2]:
+                    there = get((x, y, z))
+                    if there:
+                        found.extend(there)
+        return found
 
 
 def place_group(radii, low, high, rng, periodic_lengths=(0.0, 0.0), existing_positions=None,
@@ -107,16 +148,30 @@ def place_group(radii, low, high, rng, periodic_lengths=(0.0, 0.0), existing_pos
     """Positions for spheres of ``radii`` inside [low + r, high - r] in z and in x, y where
     ``inset`` (x, y) is True (default: along the non-periodic axes), [low, high] elsewhere,
     without overlap (periodic images along ``periodic_lengths``).  Returns (positions (k, 3),
-    placed index array, deferred index array)."""
+    placed index array, deferred index array).
+
+    Each sphere draws ``max_attempts`` uniform candidates at once and takes the first whose
+    squared minimum-image distance to every sphere already there (given or placed before it)
+    is at least (R_i + R_j)^2.  Only the spheres in the cells around a candidate
+    (:class:`_CellList`, cells at least the largest R_i + R_j wide) can fail that test, so only
+    they are tested: the same draws and the same choice as testing all, at a cost that grows
+    with n instead of n^2."""
     radii = np.asarray(radii, float)
     low, high = np.asarray(low, float), np.asarray(high, float)
     per = np.asarray(periodic_lengths, float)
     inset = (not per[0], not per[1]) if inset is None else inset
-    pos_list = [] if existing_positions is None else list(np.asarray(existing_positions, float).reshape(-1, 3))
-    rad_list = [] if existing_radii is None else list(np.asarray(existing_radii, float))
-    pos = np.array(pos_list).reshape(-1, 3)
-    rad = np.array(rad_list)
-    placed, deferred, out = [], [], []
+    old_pos = np.zeros((0, 3)) if existing_positions is None else np.asarray(existing_positions, float).reshape(-1, 3)
+    old_rad = np.zeros(0) if existing_radii is None else np.asarray(existing_radii, float).reshape(-1)
+    n_old = len(old_pos)
+    pos = np.empty((n_old + len(radii), 3))
+    rad = np.empty(n_old + len(radii))
+    pos[:n_old], rad[:n_old] = old_pos, old_rad
+    n = n_old
+    r_reach = max(radii.max(initial=0.0), old_rad.max(initial=0.0))
+    grid = _CellList(2.0 * r_reach if r_reach > 0 else 1.0, per[:2])  # zero radii overlap nothing
+    grid.add(old_pos, 0)
+    periodic_axes = [ax for ax in range(2) if per[ax] > 0]
+    placed, deferred = [], []
     for k, r in enumerate(radii):
         lo = low + np.array([r if inset[0] else 0.0, r if inset[1] else 0.0, r])
         hi = high - np.array([r if inset[0] else 0.0, r if inset[1] else 0.0, r])
@@ -125,25 +180,23 @@ def place_group(radii, low, high, rng, periodic_lengths=(0.0, 0.0), existing_pos
             continue
         trials = lo + rng.random((max_attempts, 3)) * (hi - lo)
         ok_at = None
-        if len(pos) == 0:
+        if n == 0:
             ok_at = 0
         else:
-            # the first free candidate, testing the candidates against all placed spheres a block
-            # at a time (the first block almost always holds one: testing all max_attempts at
-            # once cost 3 % of a 1600-sphere fast run); the same candidates, the same choice
-            for start in range(0, max_attempts, TRIAL_BLOCK):
-                block = trials[start:start + TRIAL_BLOCK]
-                d = minimum_image(block[:, None, :] - pos[None, :, :], per[:2])
-                hits = np.flatnonzero(np.all(np.einsum("ijk,ijk->ij", d, d) >= (rad[None, :] + r) ** 2, axis=1))
-                if len(hits):
-                    ok_at = start + int(hits[0])
+            # the first free candidate, each tested against the spheres in its cells
+            for t, cell in enumerate(grid.index(trials)):
+                near = grid.near(cell)
+                d = trials[t] - pos[near]
+                for ax in periodic_axes:
+                    d[:, ax] = minimum_image_axis(d[:, ax], per[ax])
+                if np.all(np.einsum("ij,ij->i", d, d) >= (rad[near] + r) ** 2):
+                    ok_at = t
                     break
         if ok_at is None:
             deferred.append(k)
             continue
-        p = trials[ok_at]
-        pos = np.vstack([pos, p])
-        rad = np.append(rad, r)
+        pos[n], rad[n] = trials[ok_at], r
+        grid.add(trials[ok_at], n)
+        n += 1
         placed.append(k)
-        out.append(p)
-    return np.array(out).reshape(-1, 3), np.array(placed, int), np.array(deferred, int)
+    return pos[n_old:n].copy(), np.array(placed, int), np.array(deferred, int)
