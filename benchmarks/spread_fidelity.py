@@ -11,8 +11,9 @@ costs; and the cost of one large pass (particle-steps per CPU second, wall and C
 Settings (``SETTINGS``; each is a list of ``--set`` assignments on the scene as written, which is
 ``fidelity = "fast"`` for spread_small):
 
-- ``converged``: the reference preset (E as written), dt = 0.05 T_R, KE* < 1e-5: the run every
-  difference is taken against (the calibration's converged point, reports/speed_error/);
+- ``converged``: the reference preset (E as written), dt = 0.05 T_R, KE* < 1e-4: the run every
+  difference is taken against (the calibration's converged time step, reports/speed_error/; its KE* < 1e-5
+  lies below the floor a spread layer's spinning spheres keep, ``CAP``);
 - ``reference``: the reference preset, dt = 0.1 T_R, KE* < 1e-4;
 - ``fast``: the scene as written (spread_small: the fast preset with ``stiffness_factor = 1``:
   E x 1, 0.6 T_R, KE* < 1e-3);
@@ -53,12 +54,18 @@ from yadelib.config import ConfigError, load_scene  # noqa: E402
 from yadelib.fileio import atomic_write  # noqa: E402
 
 REFERENCE_PRESET = ['fidelity.preset="reference"', "fidelity.stiffness_factor=0"]
+CAP = ["stopping.max_time=0.15"]
+"""A spread layer's KE* has a floor: spheres left spinning about the vertical keep their spin (no
+twisting resistance in either engine), and converged seed 1 sat at KE* = 8.8e-5 from t = 0.097 s on, its
+spheres at rest otherwise, so KE* < 1e-5 would run to stopping.max_time = 0.5 s (25 min of one core at
+0.05 T_R).  Settings with KE* < 1e-4 are capped at 0.15 s of simulated time (a pass at the fast settings
+ends at 0.08 s): a run that reaches the cap is "not settled" and is measured as it lies."""
 SETTINGS = {
-    "converged": REFERENCE_PRESET + ["time_step.fraction=0.05", "stopping.ke_threshold=1e-5"],
-    "reference": REFERENCE_PRESET,
+    "converged": REFERENCE_PRESET + ["time_step.fraction=0.05"] + CAP,
+    "reference": REFERENCE_PRESET + CAP,
     "fast": [],
     "fast_soft": ["fidelity.stiffness_factor=0"],
-    "fast_ke1e-4": ["fidelity.ke_threshold=1e-4"],
+    "fast_ke1e-4": ["fidelity.ke_threshold=1e-4"] + CAP,
     "fast_dt0.3": ["fidelity.time_step_fraction=0.3"],
 }
 AGAINST = "converged"
