@@ -11,7 +11,10 @@ bed or a checkpoint is refused (a finished result is never overwritten; use --re
 --checkpoint-every S: a checkpoint every S s of wall time; --resume goes on from the last one,
 with the same --scene and --set (a difference is refused, naming the fields), bit for bit as the
 run would have gone on.  --resume on a finished run says so and leaves it alone, with the exit
-status of that run.
+status of that run.  Bit for bit costs a save/load round trip in memory at every check, which
+at 1e5 spheres takes minutes (YADE's collider re-sorts every bound after a load);
+--no-round-trips (with --checkpoint-every) leaves it out: the checkpoints still lose nothing,
+but a resumed run goes on as another realisation of the run (within the seed-to-seed spread).
 --set checks.ranks=N (N > 1): the run goes on N MPI processes of yade.mpy (yadelib.distributed):
 this command checks the scene and the folder, then starts itself as mpirun -np N; rank 0 drives
 the run and writes the same files, merged into one bed.  A rank count the particles do not
@@ -57,6 +60,9 @@ def main(argv=None):
                     help="override a scene field, e.g. --set materials.PA12_soft.friction=0.3 (value as TOML)")
     ap.add_argument("--checkpoint-every", type=float, default=None, help="checkpoint every S seconds of wall time")
     ap.add_argument("--resume", action="store_true", help="resume from OUT/checkpoint.*")
+    ap.add_argument("--no-round-trips", action="store_true",
+                    help="with --checkpoint-every: no save/load round trip at every check (a resume is then "
+                         "another realisation, not bit for bit)")
     ap.add_argument("--max-memory-gb", type=float, default=None,
                     help="refuse a run estimated to need more memory [GiB] (default 8)")
     ap.add_argument("--max-cpu-hours", type=float, default=None,
@@ -67,6 +73,9 @@ def main(argv=None):
 
     try:
         deposition.check_checkpoint_every(args.checkpoint_every)
+        if args.no_round_trips and (not args.checkpoint_every or args.resume):
+            raise deposition.OptionError("--no-round-trips", "given", "goes with --checkpoint-every on a new run "
+                                         "(a resumed run keeps its checkpoint's choice)")
         limits = deposition.RunLimits(
             deposition.DEFAULT_MAX_MEMORY_BYTES if args.max_memory_gb is None else args.max_memory_gb * 2 ** 30,
             deposition.DEFAULT_MAX_CPU_SECONDS if args.max_cpu_hours is None else args.max_cpu_hours * 3600.0)
@@ -96,7 +105,8 @@ def main(argv=None):
 
             run = DistributedDeposition(scene, args.out, limits=limits)
         else:
-            run = deposition.Deposition(scene, args.out, checkpoint_every=args.checkpoint_every, limits=limits)
+            run = deposition.Deposition(scene, args.out, checkpoint_every=args.checkpoint_every, limits=limits,
+                                        round_trips=not args.no_round_trips)
     except (deposition.ResumeError, ConfigError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -168,3 +168,36 @@ def test_a_checkpoint_interval_that_is_not_a_positive_time_is_refused(tmp_path, 
     assert res.returncode == 2 and "Traceback" not in res.stderr
     assert "--checkpoint-every" in res.stderr and "must be a finite number of seconds" in res.stderr
     assert not (tmp_path / "x").exists()
+
+
+def test_no_round_trips_without_checkpoints_or_on_a_resume_is_refused(tmp_path):
+    for args in (["--no-round-trips"], ["--no-round-trips", "--resume", "--checkpoint-every", "5"]):
+        res = deposit("--out", str(tmp_path / "x"), *args)
+        assert res.returncode == 2 and "Traceback" not in res.stderr
+        assert "--no-round-trips" in res.stderr and "--checkpoint-every" in res.stderr
+        assert not (tmp_path / "x").exists()
+
+
+def test_a_run_checkpointed_without_round_trips_never_reloads_and_its_checkpoint_resumes(tmp_path):
+    # --no-round-trips: the checkpoints are written, the running run never passes through YADE's
+    # save/load, and a resume from the checkpoint finishes the bed with every particle
+    out = tmp_path / "no_trips"
+    code = (f"import os, sys; sys.path.insert(0, {ROOT!r})\n"
+            "from yadelib.config import load_scene\nfrom yadelib.deposition import Deposition\n"
+            f"run = Deposition(load_scene({SMALL!r}), {str(out)!r}, progress=False, checkpoint_every=1e9, "
+            "round_trips=False)\n"
+            "def trip():\n    raise SystemExit('round trip in a run without round trips')\n"
+            "run.round_trip = trip\nrun._last_checkpoint = -1e10\n"
+            "real, written = run.checkpoint, []\n"
+            "def stop():\n    real(); written.append(run.engine.O.iter)\n"
+            "    if len(written) == 1 and run.queue: run._last_checkpoint = -1e10\n"
+            "    else: os._exit(0)\n"
+            "run.checkpoint = stop\nrun.run()\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, env=ENV)
+    assert res.returncode == 0, res.stderr[-2000:]
+    state = assert_checkpoint_whole(out)
+    assert state["round_trips"] is False and len(state["queue"]) > 0  # stopped mid-run, at its 2nd checkpoint
+    res = deposit("--out", str(out), "--resume")
+    assert res.returncode == 0, res.stderr[-2000:]
+    bed = Bed.load(out / "bed.npz")
+    assert bed.status == "settled" and sorted(bed.particle_ids) == list(range(150))

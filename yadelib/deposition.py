@@ -243,7 +243,7 @@ class Deposition:
     distributed = False  # True in yadelib.distributed.DistributedDeposition (yade.mpy)
 
     def __init__(self, scene, out_dir=None, *, ys=None, layer=0, first_particle_id=0, progress=True,
-                 checkpoint_every=None, log=None, limits=None, stages=()):
+                 checkpoint_every=None, log=None, limits=None, stages=(), round_trips=True):
         check_checkpoint_every(checkpoint_every)
         if checkpoint_every and not all(hasattr(stage, "state") for stage in stages):
             raise OptionError("checkpoint_every", checkpoint_every, "a run with these stages cannot be checkpointed "
@@ -265,7 +265,10 @@ class Deposition:
         warning = restitution_warning(scene)
         if warning:
             self.log(f"[{scene.name}] warning: {warning}")
-        self.round_trips = bool(checkpoint_every)  # see resume
+        # see resume; round_trips=False: checkpoints without the round trip at every check (each
+        # costs minutes at 1e5 spheres: YADE's collider re-sorts every bound after a load), so a
+        # resume goes on as another realisation of the run, not bit for bit
+        self.round_trips = bool(checkpoint_every) and bool(round_trips)
         self.stages = list(stages)  # the act stages (yadelib.stages)
         self.layer = layer
         self.rng = np.random.default_rng(scene.seed + 7919 * layer)
@@ -713,7 +716,9 @@ class Deposition:
         therefore passes through the same save/load in memory (``O.saveTmp``/``O.loadTmp``)
         at every check (:meth:`round_trip`), and its resumed run is bit-identical to it
         whenever and however often it was killed.  A run without checkpoints does not, and
-        differs from a checkpointed one only within the seed-to-seed spread."""
+        differs from a checkpointed one only within the seed-to-seed spread; nor does a run
+        checkpointed with ``round_trips=False`` (``deposit.py --no-round-trips``), whose resume
+        goes on from the checkpoint with a fresh collider: another realisation of the same run."""
         state = read_checkpoint(out_dir)
         if state is None:
             raise ResumeError(f"{out_dir}: no checkpoint to resume from ({CHECKPOINT_JSON} is missing)")
