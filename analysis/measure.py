@@ -129,21 +129,55 @@ def lateral_blocks(window, block_length) -> list:
             for i in range(counts[0]) for j in range(counts[1])]
 
 
+def _near_interval(x, low, high, reach, period):
+    """Mask of the coordinates ``x`` [m] within ``reach`` of the interval [low, high] (minimum
+    image along an axis of ``period`` > 0)."""
+    d = x - 0.5 * (low + high)
+    if period > 0:
+        d = d - period * np.round(d / period)
+    return np.abs(d) < 0.5 * (high - low) + reach
+
+
+def block_members(positions, blocks, reach) -> list:
+    """For each of ``blocks`` (``BulkWindow``s sharing one z range), the indices of the points of
+    ``positions`` (N, 3) [m] within ``reach`` [m] of it along every axis (minimum image along
+    its periodic axes): every sphere of radius <= reach that has volume in the block is among
+    them.  Selected column by column (x, then y in the column), so the cost is
+    N (columns + rows) instead of N x blocks."""
+    p = np.asarray(positions, float).reshape(-1, 3)
+    if not blocks:
+        return []
+    reach = float(reach) * (1.0 + 1e-9)
+    b0 = blocks[0]
+    in_z = np.flatnonzero(_near_interval(p[:, 2], b0.low[2], b0.high[2], reach, b0.periods[2]))
+    columns, out = {}, []
+    for b in blocks:
+        key = (b.low[0], b.high[0])
+        if key not in columns:
+            columns[key] = in_z[_near_interval(p[in_z, 0], b.low[0], b.high[0], reach, b.periods[0])]
+        col = columns[key]
+        out.append(col[_near_interval(p[col, 1], b.low[1], b.high[1], reach, b.periods[1])])
+    return out
+
+
 def window_uncertainty(bed, window, coordination, block_length, resamples=2000) -> dict:
     """Standard errors of phi and of the mean Z in ``window`` from its size: the window cut into
     lateral sub-windows of edge >= ``block_length`` [m] (:func:`lateral_blocks`); per block the
     solid volume inside it and its volume, the contacts Z_i of the particles centred in it and
     their count; the s.e. of each ratio by ``analysis.statistics.block_bootstrap_ratio``
-    (``coordination``: a computed ``CoordinationNumber`` of the bed).  Keys as ``QUANTITIES``."""
+    (``coordination``: a computed ``CoordinationNumber`` of the bed).  Keys as ``QUANTITIES``.
+    Each block reads only the spheres near it (:func:`block_members`)."""
     blocks = lateral_blocks(window, block_length)
     solid, volume, contacts, counted = [], [], [], []
     z = np.asarray(coordination.particle_contacts)
-    for b in blocks:
-        solid.append(float(np.sum(b.sphere_volumes(bed.positions, bed.radii))) if bed.n else 0.0)
+    reach = float(np.max(bed.radii)) if bed.n else 0.0
+    members = block_members(bed.positions, blocks, reach)
+    for b, near in zip(blocks, members):
+        solid.append(float(np.sum(b.sphere_volumes(bed.positions[near], bed.radii[near]))) if len(near) else 0.0)
         volume.append(b.volume)
-        inside = b.contains(bed.positions)
+        inside = near[b.contains(bed.positions[near])]
         contacts.append(float(np.sum(z[inside])))
-        counted.append(float(np.count_nonzero(inside)))
+        counted.append(float(len(inside)))
     return {"packing_fraction_se": block_bootstrap_ratio(solid, volume, resamples),
             "coordination_number_se": block_bootstrap_ratio(contacts, counted, resamples),
             "se_blocks": len(blocks), "se_block_length": float(blocks[0].lengths[0])}

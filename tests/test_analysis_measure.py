@@ -138,3 +138,30 @@ def test_window_standard_errors_shrink_as_one_over_the_root_of_the_window_area()
     assert se[6.0][2] == 9 and se[12.0][2] == 36
     for k in (0, 1):
         assert 0 < se[12.0][k] and 0.3 < se[12.0][k] / se[6.0][k] < 0.75
+
+
+@pytest.mark.parametrize("case", ["periodic", "walled", "periodic_part"])
+def test_each_block_reads_every_sphere_with_volume_in_it(case):
+    # window_uncertainty reads per block only the spheres near it (block_members): that must be
+    # every sphere with volume in the block and every centre in it, periodic images included
+    # (centres given outside the cell), also for a window shorter than the period
+    from analysis.measure import block_members, lateral_blocks
+    from analysis.packing import BulkWindow
+
+    rng = np.random.default_rng({"periodic": 1, "walled": 2, "periodic_part": 3}[case])
+    L, n = 10.0, 3000
+    radii = rng.uniform(0.2, 0.6, n)
+    pos = rng.uniform(0.0, L, (n, 3))
+    periods = (0.0, 0.0, 0.0) if case == "walled" else (L, L, 0.0)
+    if case != "walled":
+        pos[:, :2] += L * rng.integers(-1, 2, (n, 2))  # unwrapped positions
+    lo, hi = ((1.3, 0.7, 2.0), (8.9, 9.4, 7.5)) if case != "periodic" else ((0.0, 0.0, 2.0), (L, L, 7.5))
+    blocks = lateral_blocks(BulkWindow(lo, hi, periods), 2.0)
+    members = block_members(pos, blocks, radii.max())
+    assert len(blocks) == (25 if case == "periodic" else 12)
+    for b, near in zip(blocks, members):
+        vol = b.sphere_volumes(pos, radii)
+        assert set(np.flatnonzero(vol > 0)) <= set(near.tolist())
+        assert set(np.flatnonzero(b.contains(pos))) <= set(near.tolist())
+        assert np.sum(b.sphere_volumes(pos[near], radii[near])) == pytest.approx(np.sum(vol), rel=1e-12)
+        assert len(near) < n / 3  # a block's neighbourhood, not the bed
