@@ -144,10 +144,32 @@ RESTITUTION_TOLERANCE = 0.004
 """Largest relative restitution error |e_measured / e - 1| the time-step rule allows, at the
 worst contact-start phase (0.4 %: inside the 0.5 % that the verification tests demand)."""
 
-WALL_RADIUS_FACTOR = 0.5
-"""YADE's ``Ig2_Box_Sphere_ScGeom`` gives a sphere on a box refR1 = refR2 = R, so Hertz-Mindlin
-uses R_e = R/2 against the floor and walls (Hertz's sphere on a plane has R_e = R): the
-contact is softer, 2^(1/5) = 1.149 times longer and deeper; the restitution does not change."""
+YADE_WALL_RADII = {"box": (1.0, 1.0), "facet": (2.0, 1.0)}
+"""(refR1, refR2) / R that YADE 2023.02a's geometry functors give a sphere of radius R against a
+wall body: ``Ig2_Box_Sphere_ScGeom`` (the floor, a walled box's sides) R and R,
+``Ig2_Facet_Sphere_ScGeom`` (the recoater's tool, a dosing column's walls) 2R and R.
+``Ip2_FrictMat_FrictMat_MindlinPhys`` builds the contact from them once, at its first step:
+R* = R1 R2 / (R1 + R2) in kno = 4/3 E* sqrt(R*), kso = 4 G sqrt(R*) / (2 - nu) and the DMT
+adhesion 4 pi gamma R*, and the rolling cap eta (R1 + R2)/2 |F_n| (eta one number for every
+contact); ``yade_wall_radii``.  Hertz's sphere on a plane has R* = R; no parameter of these
+functors gives it (measured: ``yadelib.impact.yade_wall_contact``)."""
+
+
+def yade_wall_radii(kind: str) -> tuple:
+    """(R* / R, R_mean / R) of YADE's contact of a sphere of radius R with a wall body of
+    ``kind`` ("box": 1/2, 1; "facet": 2/3, 3/2): the effective radius of its Hertz stiffness and
+    adhesion, and the radius its rolling cap eta R_mean |F_n| takes (``YADE_WALL_RADII``)."""
+    try:
+        a, b = YADE_WALL_RADII[kind]
+    except KeyError:
+        raise ValueError(f"wall kind must be one of {sorted(YADE_WALL_RADII)}, got {kind!r}") from None
+    return a * b / (a + b), (a + b) / 2.0
+
+
+WALL_RADIUS_FACTOR = yade_wall_radii("box")[0]
+"""R_e / R = 1/2 of YADE's floor and walls (boxes; ``YADE_WALL_RADII``): Hertz-Mindlin's floor
+contact is softer than a sphere on a plane (R_e = R), 2^(1/5) = 1.149 times longer and deeper;
+the restitution does not change."""
 
 def hertz_time_scale(m_eff, R_eff, E_eff, speed):
     """T = delta_0 / v with delta_0 = (m* v^2 / (4/3 E* sqrt(R_e)))^(2/5) [s], the unit of time

@@ -162,11 +162,12 @@ class LammpsError(RuntimeError):
 
 
 def contact_parameters(scene: Scene, mat_i: str, mat_j: str = None, pair: str = "granular_tsuji",
-                       speed: float = None):
+                       speed: float = None, wall: str = None):
     """The LAMMPS parameters of materials ``mat_i``-``mat_j`` (``mat_j=None``: a particle of
     ``mat_i`` against the wall, whose material is ``box.wall_material``) in the LAMMPS form
-    ``pair`` of the scene's law (``ContactLaw.lammps_parameters``)."""
-    return laws.of(scene).lammps_parameters(scene, mat_i, mat_j, pair, speed)
+    ``pair`` of the scene's law (``ContactLaw.lammps_parameters``).  ``wall``: the YADE wall body
+    ("box", "facet") whose contact the wall's numbers express (None: a plane, R* = R)."""
+    return laws.of(scene).lammps_parameters(scene, mat_i, mat_j, pair, speed, wall=wall)
 
 
 @dataclass(frozen=True)
@@ -199,7 +200,8 @@ class LammpsSetup:
     n_max: int
     ke_scale: float
     pair_coeffs: dict                 # (type_i, type_j) -> the law's parameters (lammps_parameters)
-    wall_coeffs: dict                 # type -> the law's parameters
+    wall_coeffs: dict                 # type -> the law's parameters against the floor (YADE's box)
+    tool_coeffs: dict                 # type -> ... against a tool or a column's wall (YADE's facets)
     insertion_box: tuple              # (x0, x1, y0, y1, z0, z1)
     n_slabs: int = 1                  # horizontal slabs of the insertion volume, one fix pour each
     n_settle: int = 0                 # steps from the last insertion to the settling cap (0: none)
@@ -289,7 +291,12 @@ def lammps_setup(scene: Scene, pair: str = "granular_tsuji", insertion_velocity:
     names = scene.material_names
     pair_coeffs = {(i + 1, j + 1): contact_parameters(scene, a, names[j], pair)
                    for i, a in enumerate(names) for j in range(i, len(names))}
-    wall_coeffs = {scene.material_index(n) + 1: contact_parameters(scene, n, None, pair) for n in powder_materials}
+    # the walls express YADE's contacts with its wall bodies (contact.YADE_WALL_RADII): the floor and a
+    # walled box's sides are boxes there, a recoater's tool and a dosing column's walls facets
+    wall_coeffs = {scene.material_index(n) + 1: contact_parameters(scene, n, None, pair, wall="box")
+                   for n in powder_materials}
+    tool_coeffs = {scene.material_index(n) + 1: contact_parameters(scene, n, None, pair, wall="facet")
+                   for n in powder_materials}
 
     # fix pour keeps centres inside its region: inset it by r_max where spheres must stay inside
     # (walled box, sub-rectangle), as YADE keeps each sphere one radius inside
@@ -302,7 +309,8 @@ def lammps_setup(scene: Scene, pair: str = "granular_tsuji", insertion_velocity:
                        processors=grid,
                        skin=contact.verlet_distance(scene), n_particles=n_total, groups=groups, n_interval=n_interval,
                        n_check=n_check, n_max=n_max, ke_scale=contact.ke_star_scale(scene),
-                       pair_coeffs=pair_coeffs, wall_coeffs=wall_coeffs, insertion_box=insertion_box,
+                       pair_coeffs=pair_coeffs, wall_coeffs=wall_coeffs, tool_coeffs=tool_coeffs,
+                       insertion_box=insertion_box,
                        n_slabs=n_slabs, materials_in_powder=powder_materials)
 
 
@@ -455,6 +463,8 @@ def input_script(setup: LammpsSetup, extra_walls: list = (), after_insertion: li
         f"fraction {_g(s.time_step.fraction)})")
     add(f"fix             gravity all gravity {_g(s.gravity)} vector 0 0 -1")
     add("fix             integrate all nve/sphere")
+    add("# walls: their numbers express YADE's contact with a box (R* = R/2, rolling cap mu_r/2 R |F_n|; "
+        "yadelib/contact.py YADE_WALL_RADII), LAMMPS' plane having R* = R")
     walls = [("floor", "zplane 0 NULL")]
     if not periodic:
         walls += [("xwalls", f"xplane 0 {_g(box.length_x)}"), ("ywalls", f"yplane 0 {_g(box.length_y)}")]
@@ -823,7 +833,8 @@ def read_run(setup: LammpsSetup, folder, result: dict, *, dump: str = DUMP_NAME,
             "insertion_steps": [int(mm["step"]) for mm in inserted],
             "run_folder": os.path.abspath(folder), "input": INPUT_NAME, "fidelity": fidelity.record(scene),
             "contact": {f"{i}-{j}": vars(c) for (i, j), c in setup.pair_coeffs.items()}
-            | {f"{t}-wall": vars(c) for t, c in setup.wall_coeffs.items()},
+            | {f"{t}-wall": vars(c) for t, c in setup.wall_coeffs.items()}
+            | ({f"{t}-tool": vars(c) for t, c in setup.tool_coeffs.items()} if scene.recoater is not None else {}),
             **(extra or {}),
         })
     return bed_of_dump(setup, cols, "settled" if settled else "not settled", provenance, history)

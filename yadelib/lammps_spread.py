@@ -110,13 +110,15 @@ def _tool_region(scene: Scene, moving: bool, n_traverse: int, dt: float) -> str:
 
 
 def _wall_fixes(setup: lammps.LammpsSetup, name: str, region: str) -> list:
+    """``fix wall/gran/region`` of the tool or a column's wall: YADE builds both of facets, so the
+    numbers are the facet contact's (``setup.tool_coeffs``)."""
     law = laws.of(setup.scene)
     return [f"fix             {name}{_g(t)} m{_g(t)} wall/gran/region {law.lammps_wall_args(setup.pair, c)} region {region}"
-            for t, c in setup.wall_coeffs.items()]
+            for t, c in setup.tool_coeffs.items()]
 
 
 def _unfix(setup: lammps.LammpsSetup, name: str) -> list:
-    return [f"unfix           {name}{_g(t)}" for t in setup.wall_coeffs]
+    return [f"unfix           {name}{_g(t)}" for t in setup.tool_coeffs]
 
 
 def tool_lines(setup: lammps.LammpsSetup) -> list:

@@ -212,16 +212,26 @@ class HertzMindlin(ContactLaw):
                                      f"polynomial's alpha(0) = {lammps_tsuji_alpha(0.0)} is the most it damps)"))
         return problems
 
-    def lammps_parameters(self, scene, mat_i, mat_j=None, form="granular_tsuji", speed=None):
+    def lammps_parameters(self, scene, mat_i, mat_j=None, form="granular_tsuji", speed=None, wall=None):
         """``ContactParameters`` of materials ``mat_i``-``mat_j`` (``mat_j`` None: a particle of
-        ``mat_i`` against the wall, whose material is ``box.wall_material``; sphere-plane R_e = R,
-        m* = m).  ``speed`` for the hertz_history calibration defaults to ``contact.reference_speed``."""
+        ``mat_i`` against the wall, whose material is ``box.wall_material``; LAMMPS' wall is a
+        sphere-plane contact, R_e = R, m* = m).  ``speed`` for the hertz_history calibration
+        defaults to ``contact.reference_speed``.
+
+        ``wall`` ("box", "facet"; None: the plane as Hertz has it) makes the wall's numbers
+        express YADE's contact with that wall body (``contact.yade_wall_radii``: R* = f R): kn and
+        kt times sqrt(f), so that LAMMPS' kn sqrt(R delta) delta is YADE's 4/3 E* sqrt(f R)
+        delta^1.5 (and the tangential stiffness, the Tsuji dashpot sqrt(m* k) and so the
+        restitution follow)."""
         a = scene.materials[mat_i]
         b = scene.materials[mat_j if mat_j is not None else scene.box.wall_material]
         E = contact.effective_modulus(a.youngs_modulus, a.poisson_ratio, b.youngs_modulus, b.poisson_ratio)
         G = contact.effective_shear_modulus(a.youngs_modulus, a.poisson_ratio, b.youngs_modulus, b.poisson_ratio)
         e, mu = contact.pair_restitution(a, b), contact.pair_friction(a, b)
         kn, kt = 4.0 / 3.0 * E, 8.0 * G
+        if mat_j is None and wall is not None:
+            s = math.sqrt(contact.yade_wall_radii(wall)[0])
+            kn, kt = s * kn, s * kt
         xgammat = math.sqrt(4.0 * G / E)
         if form == "granular_tsuji":
             return ContactParameters(kn=kn, kt=kt, restitution=e, friction=mu, xgammat=xgammat,

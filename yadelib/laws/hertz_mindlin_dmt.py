@@ -244,8 +244,17 @@ class HertzMindlinDmt(HertzMindlin):
                                      "use pair='granular_dmt'"))
         return problems
 
-    def lammps_parameters(self, scene, mat_i, mat_j=None, form="granular_dmt", speed=None):
-        """``DmtParameters`` of materials ``mat_i``-``mat_j`` (``mat_j`` None: against the wall)."""
+    def lammps_parameters(self, scene, mat_i, mat_j=None, form="granular_dmt", speed=None, wall=None):
+        """``DmtParameters`` of materials ``mat_i``-``mat_j`` (``mat_j`` None: against the wall,
+        LAMMPS' sphere-plane contact, R* = R).
+
+        ``wall`` ("box", "facet"; None: the plane as Hertz has it) makes the wall's numbers
+        express YADE's contact with that wall body (``contact.yade_wall_radii``: R* = f R, the
+        rolling cap eta R_mean |F_n| with eta = mu_r / 2, R_mean = g R): kn and kt times sqrt(f)
+        (``HertzMindlin.lammps_parameters``), the surface energy times f (pull-off 4 pi gamma f R),
+        mu_r times g / 2 (box: mu_r / 2, facet: 3 mu_r / 4; LAMMPS' cap is mu_r R |F_n|) and
+        k_roll = krot / R_m^2, R_m the mean radius of the first component (LAMMPS' wall torque is
+        k_roll R^2 theta, YADE's krot theta: equal at R_m)."""
         if form not in self.lammps_forms:
             raise ValueError(f"pair must be one of {self.lammps_forms}, got {form!r}")
         a = scene.materials[mat_i]
@@ -254,12 +263,18 @@ class HertzMindlinDmt(HertzMindlin):
         G = contact.effective_shear_modulus(a.youngs_modulus, a.poisson_ratio, b.youngs_modulus, b.poisson_ratio)
         e = contact.pair_restitution(a, b)
         r_ref = self.rolling_stiffness_r_eff(scene)
+        f, mu_r_factor = 1.0, 1.0
+        if mat_j is None and wall is not None:
+            f, g = contact.yade_wall_radii(wall)
+            mu_r_factor = g / 2.0
+            r_ref = 2.0 * r_ref  # R* of LAMMPS' wall is R: the mean particle's radius
+        s = math.sqrt(f)
         return DmtParameters(
-            kn=4.0 / 3.0 * E, kt=8.0 * G, restitution=e, friction=contact.pair_friction(a, b),
+            kn=s * 4.0 / 3.0 * E, kt=s * 8.0 * G, restitution=e, friction=contact.pair_friction(a, b),
             xgammat=math.sqrt(4.0 * G / E),
             tsuji_input=unlimited_tsuji_input_restitution(e) if form == "granular_dmt" else tsuji_input_restitution(e),
-            surface_energy=pair_surface_energy(a.law_fields["surface_energy"], b.law_fields["surface_energy"]),
-            rolling_friction=scene.contact.law_fields["rolling_friction"],
+            surface_energy=f * pair_surface_energy(a.law_fields["surface_energy"], b.law_fields["surface_energy"]),
+            rolling_friction=mu_r_factor * scene.contact.law_fields["rolling_friction"],
             rolling_stiffness=self.rolling_stiffness(scene) / r_ref ** 2)
 
     def lammps_pair_commands(self, form, setup):
