@@ -496,3 +496,120 @@ def _yade_held_pair(scene, overlap_factor):
     x, y, z = scene.box.length_x / 2, scene.box.length_y / 2, scene.box.height / 2
     a, b = ys.add_spheres([(x, y, z), (x, y, z + 2 * R - delta)], [R, R], [mat, mat])
     return ys, R, r_eff, E_eff, delta, a, b
+
+
+# --------------------------------------------------------------------------- a sphere on a wall
+
+WALLS = ("floor", "tool")
+"""The walls ``yade_wall_contact``/``lammps_wall_contact`` put a sphere on: the floor (YADE's box,
+LAMMPS' ``fix wall/gran`` plane) and the recoater's tool (YADE's facets, LAMMPS' ``fix
+wall/gran/region`` block); both of the wall material."""
+WALL_BODY = {"floor": "box", "tool": "facet"}  # YADE's body of each (contact.YADE_WALL_RADII)
+
+
+def wall_contact_expectation(scene, wall):
+    """What YADE's geometry gives a sphere of the scene's first size resting on ``wall``: R* [m]
+    (``contact.yade_wall_radii``), and the deceleration [m/s^2] of its steady rolling without
+    slip, a = M / (7/5 m R) with the rolling cap M = (mu_r / 2) R_mean m g (the law's eta = mu_r/2)."""
+    R = scene.powder.components[0].size_distribution.diameters[0] / 2
+    f, g = contact.yade_wall_radii(WALL_BODY[wall])
+    mu_r = scene.contact.law_fields.get("rolling_friction", 0.0)
+    return {"r_eff": f * R, "rolling_deceleration": (mu_r / 2.0) * g * R * scene.gravity / (1.4 * R)}
+
+
+def _rolling_fit(t, v, v0):
+    """(deceleration [m/s^2], index range) of the linear part of v(t) after a push to ``v0``:
+    from 10 us after the push while v > 0.2 v0."""
+    t, v = np.asarray(t, float), np.asarray(v, float)
+    k = (t > t[0] + 1e-5) & (v > 0.2 * v0)
+    if k.sum() < 5:
+        raise RuntimeError("the rolling sphere stopped before its deceleration could be fitted")
+    return float(-np.polyfit(t[k], v[k], 1)[0])
+
+
+def _wall_probe(scene, wall):
+    if wall not in WALLS:
+        raise ValueError(f"wall must be one of {WALLS}, got {wall!r}")
+    comp = scene.powder.components[0]
+    R = comp.size_distribution.diameters[0] / 2
+    mat = scene.materials[comp.material]
+    E_eff = contact.effective_modulus(mat.youngs_modulus, mat.poisson_ratio, scene.wall_material.youngs_modulus,
+                                      scene.wall_material.poisson_ratio)
+    m = contact.sphere_mass(R, mat.density)
+    return comp, R, E_eff, m
+
+
+def _r_eff_from_rest(overlap, m, g, E_eff):
+    """R* [m] from a sphere's rest overlap [m] under its weight: m g = 4/3 E* sqrt(R*) delta^1.5."""
+    return (m * g / (4.0 / 3.0 * E_eff * overlap ** 1.5)) ** 2
+
+
+def yade_wall_contact(scene, wall="floor", speed=0.01, rest_steps=5000, roll_steps=12000):
+    """One sphere of the scene's first size on ``wall`` in YADE (``YadeScene(scene)``; the tool a
+    horizontal rectangle of the scene's facets, as ``yadelib.recoater`` builds its tool): it
+    settles for ``rest_steps`` under gravity, then is pushed to ``speed`` [m/s] along y rolling
+    without slip (omega_x = -speed / R) and rolls for ``roll_steps``.  Returns {"r_eff": R* [m]
+    from the rest overlap (Hertz under m g), "rolling_deceleration": [m/s^2] of v(t)}."""
+    from . import geometry, recoater
+    from .engine import O, YadeScene
+
+    comp, R, E_eff, m = _wall_probe(scene, wall)
+    ys = YadeScene(scene)
+    x, y = scene.box.length_x / 2, scene.box.length_y / 2
+    z0 = 0.0
+    if wall == "tool":
+        z0, L = 0.5 * scene.box.height, 0.4 * scene.box.length_y
+        recoater._facets(ys, scene, geometry.rectangle_triangles((x - 5 * R, y - L, z0), (10 * R, 0.0, 0.0),
+                                                                  (0.0, 2 * L, 0.0), recoater._piece_limit(scene)))
+    (b,) = ys.add_spheres([(x, y - 0.3 * scene.box.length_y, z0 + R)], [R], [comp.material])
+    state = O.bodies[b].state
+    for _ in range(rest_steps):
+        O.step()
+    overlap = z0 + R - state.pos[2]
+    state.vel, state.angVel = (0.0, speed, 0.0), (-speed / R, 0.0, 0.0)
+    t, v = [], []
+    for k in range(roll_steps):
+        O.step()
+        if k % 20 == 0:
+            t.append(O.time)
+            v.append(state.vel[1])
+    return {"r_eff": _r_eff_from_rest(overlap, m, scene.gravity, E_eff), "rolling_deceleration": _rolling_fit(t, v, speed)}
+
+
+def lammps_wall_contact(scene, wall="floor", pair="granular_tsuji", speed=0.01, rest_steps=5000, roll_steps=12000,
+                        folder=None):
+    """``yade_wall_contact`` in LAMMPS, with the walls' numbers of the scene's LAMMPS run
+    (``lammps.lammps_setup``): the floor as ``fix wall/gran ... zplane`` with ``wall_coeffs``
+    (YADE's box), the tool as ``fix wall/gran/region`` on a block with ``tool_coeffs`` (YADE's
+    facets)."""
+    from .lammps import lammps_setup
+
+    comp, R, E_eff, m = _wall_probe(scene, wall)
+    law = laws.of(scene)
+    setup = lammps_setup(scene, pair, spreading=scene.recoater is not None)
+    coeffs = setup.wall_coeffs if wall == "floor" else setup.tool_coeffs
+    params = coeffs[scene.material_index(comp.material) + 1]
+    style, _ = _lammps_pair_lines(scene, pair, "particle")
+    wall_args = law.lammps_wall_args(pair, params)
+    d, rho, dt = 2 * R, scene.materials[comp.material].density, laws.scene_time_step(scene)
+    L = 20.0 * d
+    lines = ["units si", "atom_style sphere", "atom_modify map array", "comm_modify vel yes", "boundary p p f",
+             f"region box block {_g(-L)} {_g(L)} {_g(-10 * L)} {_g(10 * L)} {_g(-L)} {_g(L)} units box",
+             "create_box 1 box", *style]
+    if wall == "floor":
+        lines.append(f"fix wall all wall/gran {wall_args} zplane 0 NULL")
+    else:
+        lines += [f"region tool block {_g(-5 * R)} {_g(5 * R)} {_g(-10 * L)} {_g(10 * L)} {_g(-L)} 0 side out units box",
+                  f"fix wall all wall/gran/region {wall_args} region tool"]
+    lines += [f"create_atoms 1 single 0 0 {_g(R)} units box", f"set atom * diameter {_g(d)}",
+              f"set atom * density {_g(rho)}", f"fix gravity all gravity {_g(scene.gravity)} vector 0 0 -1",
+              "fix integrate all nve/sphere", f"neighbor {_g(0.2 * R)} bin", "neigh_modify delay 0 every 1 check yes",
+              f"timestep {_g(dt)}", "variable z equal z[1]", "variable vy equal vy[1]",
+              "thermo_style custom step time v_z v_vy", "thermo_modify format float %.17g", "thermo 20",
+              f"run {rest_steps}", f"velocity all set 0 {_g(speed)} 0", f"set atom 1 omega {_g(-speed / R)} 0 0",
+              f"run {roll_steps}"]
+    th = _lammps_run(lines, folder)
+    rest = int(np.searchsorted(th["Step"], rest_steps))
+    overlap = R - th["v_z"][rest]
+    return {"r_eff": _r_eff_from_rest(overlap, m, scene.gravity, E_eff),
+            "rolling_deceleration": _rolling_fit(th["Time"][rest + 1:], th["v_vy"][rest + 1:], speed)}
