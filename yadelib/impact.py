@@ -249,7 +249,8 @@ def lammps_collision(scene, pair: str = "granular_tsuji", speed: float = None, d
 def _two_spheres_or_floor(scene, target):
     """(R [m], R* [m] of the contact as the engine's geometry has it, E* [Pa]) for one sphere of
     the scene's first size against another (``target`` "particle") or the floor ("floor" in
-    YADE, whose box contact has R* = R/2; "wall" in LAMMPS, a plane: R* = R)."""
+    YADE, whose box contact has R* = R/2; "wall" in LAMMPS, the bare plane: R* = R, not the runs' walls,
+    which have YADE's contact: ``lammps_wall_contact``)."""
     comp = scene.powder.components[0]
     R = comp.size_distribution.diameters[0] / 2
     mat = scene.materials[comp.material]

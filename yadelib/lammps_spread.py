@@ -25,9 +25,10 @@ are ``yadelib.spreading``'s, the metrics ``analysis.spreading``'s.
 
 The tools in LAMMPS and how they differ from YADE's (``yadelib.recoater``):
 
-* plate ``smooth``: ``fix wall/gran zplane 0`` (the floor of a deposition), a true plane
-  (R_e = R, m* = m); YADE's floor is a box body.  ``rough`` and ``bed`` are refused (not yet
-  set up here).
+* plate ``smooth``: ``fix wall/gran zplane 0`` (the floor of a deposition), a true plane (m* = m)
+  whose numbers give it YADE's box contact (``lammps.LammpsSetup.wall_coeffs``: R* = R/2, the
+  rolling cap (mu_r / 2) R |F_n|; ``contact.YADE_WALL_RADII``); YADE's floor is a box body.
+  ``rough`` and ``bed`` are refused (not yet set up here).
 * blade: ``region block`` x in [x - t/2, x + t/2], z in [bottom, top], ``side out``, moved by
   ``move v_x NULL NULL``, as ``fix wall/gran/region`` with the wall material's pair values (the
   same as the floor's).  YADE builds the blade of facets, which meet the spheres at their
@@ -41,8 +42,10 @@ The tools in LAMMPS and how they differ from YADE's (``yadelib.recoater``):
   as YADE's rotating facets do.  LAMMPS' cylinder is exact; YADE's is a polygon of facets whose
   chords lie within (d_min/2)^2 / 8R of the circle.
 * both: the tool's region spans y in [-Ly, 2Ly] (LAMMPS' regions do not wrap; the tool only has
-  to cover the periodic width of the owned spheres).  Tool-sphere contacts use the sphere-plane
-  form of the law (R_e = R), as the floor; YADE's facet contact uses the same.
+  to cover the periodic width of the owned spheres).  Tool-sphere and column-wall contacts have
+  the numbers of YADE's facet contact (``LammpsSetup.tool_coeffs``: R* = 2R/3, the rolling cap
+  (3/4) mu_r R |F_n|), LAMMPS' region giving R* = R at a flat face; on the roller's cylinder
+  LAMMPS takes R Rc / (R + Rc) for R, where YADE's flat facets take R (not corrected).
 * the tool's work on the particles is not summed here (YADE's run counts it in its energy
   invariant); LAMMPS checks no energy invariant.
 * collectors: both remove a sphere at the first check after its centre passed an edge; LAMMPS'

@@ -19,8 +19,9 @@ every contact ``adhesionForce`` = 4 pi R gamma, R = R1 R2/(R1 + R2) of the geome
 while the overlap is >= 0; so YADE's ``gamma`` is the surface energy gamma above.  Its
 ``gamma`` is one number for every pair (not a MatchMaker): the scene check refuses materials
 with different surface energies.  YADE's floor is a box, whose contact has R = R/2 for a
-sphere of radius R (``Ig2_Box_Sphere_ScGeom``), so its pull-off from the floor is 2 pi gamma R,
-half of a sphere on a plane (4 pi gamma R, which LAMMPS gives).  Where the net normal force is
+sphere of radius R (``Ig2_Box_Sphere_ScGeom``; ``contact.YADE_WALL_RADII``), so its pull-off from
+the floor is 2 pi gamma R, half of a sphere on a plane (4 pi gamma R, which LAMMPS' plane gives;
+the LAMMPS runs give their walls YADE's numbers).  Where the net normal force is
 attractive YADE limits the dashpot's attraction to ``adhesionForce``; its Coulomb limit with
 adhesion is mu (F_po + |F_n|), F_n the net normal force with the dashpot (= mu (F_Hertz - F_damp)
 in compression).  Rolling: ``includeMoment=True`` with ``krot`` [N m/rad] (one number) and
@@ -33,7 +34,8 @@ LAMMPS 29 Sep 2021 (src/GRANULAR/pair_granular.cpp, ``PairGranular::compute``), 
 "granular_dmt": ``pair_style granular`` with ``dmt E e_in nu gamma damping tsuji tangential
 mindlin/force kt xgammat mu`` [+ ``rolling sds k_roll 0 mu_r``]: Fne = kn a delta - 4 pi gamma R*
 (a = sqrt(R* delta), kn = 4/3 mix(E, E, nu, nu)), so LAMMPS' gamma is the same surface energy
-and F_po = 4 pi gamma R* (R* = R for the wall).  The law writes E = 2 E* and nu = 0, which give
+and F_po = 4 pi gamma R* (R* = R for LAMMPS' wall, whose numbers ``lammps_parameters(wall=...)``
+scales to give YADE's box or facet contact).  The law writes E = 2 E* and nu = 0, which give
 kn = 4/3 E* in both the pair and ``fix wall/gran`` (whose E(1 - nu) form differs from the
 pair's E(1 - nu^2) except at nu = 0).  No ``limit_damping`` (it sets a negative total normal force
 to zero, which would remove the adhesion), so the dashpot may pull at the end of a contact and
