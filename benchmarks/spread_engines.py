@@ -38,8 +38,8 @@ ENGINES = {"yade": "experiments/spread.py", "lammps": "experiments/lammps_spread
 TOOL_DIFFERENCES = """\
 * Blade: YADE builds it of facets (a box of triangles, each below 0.4 of the period) moved by
   `TranslationEngine`; LAMMPS uses an exact `region block ... side out` moved by
-  `move v_x NULL NULL` under `fix wall/gran/region`. Both contact the spheres with the law's
-  sphere-plane form and the box's wall material. A rounded lower edge (`recoater.edge_radius` > 0)
+  `move v_x NULL NULL` under `fix wall/gran/region`. Both contact the spheres with the box's
+  wall material and YADE's facet contact (below). A rounded lower edge (`recoater.edge_radius` > 0)
   exists only in YADE (a quarter cylinder of facets); LAMMPS refuses it (its block has sharp edges).
 * Roller: YADE's is a polygon of facets (chords within (d_min/2)^2 / 8R of the circle) turned by
   `RotationEngine` about its moving axis; LAMMPS' is an exact `region cylinder y` with
@@ -47,8 +47,18 @@ TOOL_DIFFERENCES = """\
   velocity from the region's translation and rotation.
 * Tool extent in y: YADE's facets meet the spheres' periodic images; LAMMPS' region spans y in
   [-Ly, 2Ly] (regions do not wrap).
-* Plate: `smooth` only in LAMMPS (`fix wall/gran zplane 0`, a true plane, R_e = R); YADE's floor is
-  a box body. `rough` and `bed` plates are not set up in LAMMPS.
+* Plate: `smooth` only in LAMMPS (`fix wall/gran zplane 0`, a true plane); YADE's floor is a box
+  body. `rough` and `bed` plates are not set up in LAMMPS.
+* Wall contacts: YADE 2023.02a gives a sphere of radius R R* = R/2 against a box (the floor) and
+  2R/3 against a facet (the tool, the column's walls), and the rolling cap (mu_r / 2) R_mean |F_n|
+  with R_mean = R and 3R/2; no parameter of its Hertz-Mindlin functors gives Hertz's R* = R of a
+  plane. LAMMPS' walls (R* = R, cap mu_r R |F_n|) are given YADE's contacts: kn, kt times
+  sqrt(R*/R), mu_r times R_mean / 2R, k_roll = krot / R_m^2 (`contact.YADE_WALL_RADII`,
+  `tests/test_wall_contact.py`: R* within 1e-6, the rolling deceleration within 1e-3 in both).
+  What still differs: LAMMPS' wall rolling stiffness k_roll R^2 equals YADE's krot at the mean
+  radius R_m only (R^2 / R_m^2 elsewhere); and on a roller of radius Rc LAMMPS' exact cylinder
+  takes R Rc / (R + Rc) for R in its stiffness and its cap where YADE's flat facets take R (0.75-0.85
+  for the 100 um roller of `spread_small_roller`: not corrected, the roller not compared here).
 * Collectors: both take out a sphere whose centre is past the plate's far edge or its back edge
   x = 0 at the first check after; LAMMPS starts them once every group is in (YADE from the start),
   since fix pour's top-up rounds count the spheres present.
@@ -58,10 +68,8 @@ TOOL_DIFFERENCES = """\
 * Rolling resistance (`contact.law = "hertz_mindlin_dmt"` with `contact.rolling_friction` > 0, no
   adhesion; `yadelib/laws/hertz_mindlin_dmt.py`): YADE's `includeMoment` caps the bending moment at
   (mu_r / 2) R_mean |F_n| (exact mu_r R* |F_n| for equal spheres), LAMMPS' `rolling sds` at
-  mu_r R* |F_n| with the elastic force. Against the plate and the tool the effective radius differs
-  (YADE's floor box gives a sphere R* = R/2, LAMMPS' wall R* = R), so the caps there need not agree:
-  the rolling limit against a wall was not measured in either engine. Neither has twisting
-  resistance: a sphere spinning about the vertical keeps its spin.
+  mu_r R* |F_n| with the elastic force; against the plate and the tool as in "Wall contacts" above.
+  Neither has twisting resistance: a sphere spinning about the vertical keeps its spin.
 """
 
 
