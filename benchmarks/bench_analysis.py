@@ -25,8 +25,8 @@ sys.path.insert(0, ROOT)
 
 from analysis import volumes  # noqa: E402
 from analysis.coordination import CoordinationNumber  # noqa: E402
-from analysis.measure import analyse  # noqa: E402
-from analysis.packing import PackingFraction, bulk_window  # noqa: E402
+from analysis.measure import SE_BLOCK_DIAMETERS, analyse, window_uncertainty  # noqa: E402
+from analysis.packing import PackingFraction, bulk_window, mean_diameter  # noqa: E402
 from analysis.pair_correlation import PairCorrelation  # noqa: E402
 from analysis.profiles import PackingProfile  # noqa: E402
 from yadelib.bed import Bed  # noqa: E402
@@ -101,7 +101,8 @@ def main():
             w = timed("bulk window", lambda: bulk_window(bed))
             timed("packing fraction", lambda: PackingFraction(w).compute(bed))
             timed("profile phi(z)", lambda: PackingProfile().compute(bed))
-            timed("coordination (geometry)", lambda: CoordinationNumber(window=w).compute(bed))
+            coord = timed("coordination (geometry)", lambda: CoordinationNumber(window=w).compute(bed))
+            timed("window s.e. (blocks)", lambda: window_uncertainty(bed, w, coord, SE_BLOCK_DIAMETERS * mean_diameter(bed)))
             timed("g(r), g(xi)", lambda: PairCorrelation(window=w).compute(bed))
             a = timed("analyse (all of measure)", lambda: analyse(bed))
             print(f"  phi = {a.numbers['packing_fraction']:.4f}, Z = {a.numbers['coordination_number_mean']:.2f}, "

@@ -1,13 +1,24 @@
 """The 1e5-sphere bed's figures for reports/scale/README.md and scaling.json: the LAMMPS deposition
 (``experiments/lammps_deposit.py`` under ``/usr/bin/time -v``), its analysis
 (``experiments/analyse.py`` under ``/usr/bin/time -v``), the partial YADE run
-(``benchmarks/partial_run.py``) and the whole YADE run projected from it.  Prints markdown.  Run
+(``benchmarks/partial_run.py``) and the whole YADE run projected from it; prints them as JSON.  Run
 (after the commands it reads, which are in reports/scale/README.md):
 
     /usr/bin/python3 benchmarks/scale_1e5.py [--dir results/scale]
+
+With ``--yade-bed D`` (the folder of ``experiments/deposit.py --out D`` on the 1e5 scene) it also
+prints the markdown row of the whole YADE bed (table "The YADE 1e5 bed" of the README): wall
+and CPU time and particle-steps from the bed's provenance (summed over a resumed run's
+processes), peak memory from ``/usr/bin/time -v -o`` (``--yade-time``, default D.time: the last
+process only, if resumed), phi and Z with their window s.e. from ``experiments/analyse.py
+... --json D/numbers.json``, and their differences from LAMMPS' bed (its numbers.json under
+``--dir`` if there, else the figures quoted in the README, LAMMPS_1E5_README)::
+
+    /usr/bin/python3 benchmarks/scale_1e5.py --yade-bed results/bed_1e5
 """
 import argparse
 import json
+import math
 import os
 import re
 import sys
@@ -27,9 +38,50 @@ def gnu_time(path):
             "max_rss_bytes": get("Maximum resident set size \\(kbytes\\)") * 1024}
 
 
+# LAMMPS' 1e5 bed as reports/scale/README.md quotes it (results/scale/lammps_1e5 of the run that made it,
+# not kept in this checkout): phi and Z with their window s.e., CPU [s], particle-steps
+LAMMPS_1E5_README = {"packing_fraction": 0.6231, "packing_fraction_se": 0.0003, "coordination_number_mean": 5.146,
+                     "coordination_number_se": 0.005, "cpu_s": 935.6, "particle_steps": 2.72e9}
+YADE_ROW_HEADER = ("| engine | status | N | steps | simulated [s] | wall [s] | CPU [s] | particle-steps "
+                   "| particle-steps per CPU s | per wall s | peak RSS [MB] | phi +- s.e. | Z +- s.e. "
+                   "| phi - LAMMPS | Z - LAMMPS |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+
+
+def yade_bed_row(bed_dir, time_file=None, lammps=None):
+    """(markdown row, scaling.json row) of a finished YADE deposition in ``bed_dir`` (see the
+    module docstring); a missing analysis or time file leaves its cells "not run"."""
+    from yadelib.bed import Bed
+
+    bed = Bed.load(os.path.join(bed_dir, "bed.npz"))
+    p = bed.provenance
+    time_file = time_file or bed_dir.rstrip("/") + ".time"
+    rss = "not run"
+    if os.path.exists(time_file) and os.path.getsize(time_file):
+        rss = f"{gnu_time(time_file)['max_rss_bytes'] / 1e6:.0f}"
+    num_path = os.path.join(bed_dir, "numbers.json")
+    phi = z = dphi = dz = "not run"
+    if os.path.exists(num_path):
+        n = json.load(open(num_path))[0]
+        ref = lammps or LAMMPS_1E5_README
+        phi = f"{n['packing_fraction']:.4f} +- {n['packing_fraction_se']:.4f}"
+        z = f"{n['coordination_number_mean']:.3f} +- {n['coordination_number_se']:.3f}"
+        dphi = (f"{n['packing_fraction'] - ref['packing_fraction']:+.4f} (s.e. of the difference "
+                f"{math.hypot(n['packing_fraction_se'], ref['packing_fraction_se']):.4f})")
+        dz = (f"{n['coordination_number_mean'] - ref['coordination_number_mean']:+.3f} (s.e. "
+              f"{math.hypot(n['coordination_number_se'], ref['coordination_number_se']):.3f})")
+    ps, cpu, wall = p["particle_steps"], p["cpu_time_s"], p["wall_time_s"]
+    row = (f"| YADE, 1 thread | {bed.status} | {bed.n} | {p['steps']} | {p['simulated_time_s']:.4f} | {wall:.0f} "
+           f"| {cpu:.0f} | {ps:.3g} | {ps / cpu:.3g} | {ps / wall:.3g} | {rss} | {phi} | {z} | {dphi} | {dz} |")
+    scaling = {"engine": "yade", "threads": 1, "ranks": 1, "n_particles": int(bed.n),
+               "seconds_per_particle_step": cpu / ps, "cpu_time": True, "status": bed.status}
+    return row, scaling
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--dir", default=os.path.join(ROOT, "results", "scale"))
+    ap.add_argument("--yade-bed", default=None, help="folder of the whole YADE 1e5 deposition")
+    ap.add_argument("--yade-time", default=None, help="its /usr/bin/time -v -o file (default YADE_BED.time)")
     a = ap.parse_args()
     from yadelib.bed import Bed
     import scale_rows
@@ -63,9 +115,17 @@ def main():
         rows.append({"engine": "yade", "threads": 1, "ranks": 1, "n_particles": r["n_inserted"],
                      "seconds_per_particle_step": r["s_per_particle_step"], "partial": True,
                      "sim_time_s": r["sim_time_s"], "cpu_time": True})
+    yade_row = None
+    if a.yade_bed:
+        lammps_num = os.path.join(a.dir, "lammps_1e5", "numbers.json")
+        lammps = json.load(open(lammps_num))[0] if os.path.exists(lammps_num) else None
+        yade_row, scaling = yade_bed_row(a.yade_bed, a.yade_time, lammps)
+        scale_rows.update("benchmarks/scale_1e5.py --yade-bed (the whole YADE 1e5 bed, one thread, CPU)", [scaling])
     if rows:
         scale_rows.update("benchmarks/scale_1e5.py (the 1e5 bed: LAMMPS whole deposition wall time; YADE partial run, CPU)", rows)
     print(json.dumps(out, indent=1))
+    if yade_row:
+        print(YADE_ROW_HEADER + "\n" + yade_row)
 
 
 if __name__ == "__main__":
