@@ -14,5 +14,9 @@ setup:
 run: setup
 	OMP_NUM_THREADS=1 $(PY) experiments/deposit.py --scene $(SCENE) --out $(OUT)
 
+# Two pytest workers (pytest-xdist), one per core of the 2-core CI machine; a test file's tests
+# stay on one worker (--dist loadfile), so a module's fixture (a bed deposited once) runs once.
+TEST_WORKERS ?= 2
+
 test: setup
-	OMP_NUM_THREADS=1 $(PY) -m pytest -q -p no:cacheprovider tests
+	OMP_NUM_THREADS=1 $(PY) -m pytest -q -p no:cacheprovider -n $(TEST_WORKERS) --dist loadfile tests
