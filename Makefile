@@ -16,7 +16,11 @@ run: setup
 
 # Two pytest workers (pytest-xdist), one per core of the 2-core CI machine; a test file's tests
 # stay on one worker (--dist loadfile), so a module's fixture (a bed deposited once) runs once.
+# Tests marked serial (mpirun, yade-batch -j 2, two threads: they want both cores) run after,
+# on their own.
 TEST_WORKERS ?= 2
+PYTEST  := OMP_NUM_THREADS=1 $(PY) -m pytest -q -p no:cacheprovider
 
 test: setup
-	OMP_NUM_THREADS=1 $(PY) -m pytest -q -p no:cacheprovider -n $(TEST_WORKERS) --dist loadfile tests
+	$(PYTEST) -n $(TEST_WORKERS) --dist loadfile -m "not serial" tests
+	$(PYTEST) -m serial tests

@@ -303,6 +303,7 @@ def test_yade_imports_without_ipython_and_a_later_import_gets_the_real_one():
     assert res.stdout.split()[-3:] == ["False", "True", "True"]
 
 
+@pytest.mark.serial
 def test_yade_batch_gives_one_result_per_row_and_keeps_going_past_a_bad_row(tmp_path):
     out = tmp_path / "out"
     logs = tmp_path / "logs"

@@ -144,6 +144,7 @@ def _assert_bed_of_the_scene(bed, scene, n_ranks, engine):
     assert 0.45 < numbers["packing_fraction"] < 0.7 and 3.0 < numbers["coordination_number_mean"] < 7.0
 
 
+@pytest.mark.serial
 def test_lammps_on_two_ranks_settles_the_scene_with_every_particle(tmp_path):
     scene = load_scene(SMALL).with_overrides({"checks.ranks": 2})
     proc = _command("lammps_deposit.py", "--scene", SMALL, "--out", str(tmp_path / "out"), "--ranks", "2")
@@ -157,6 +158,7 @@ def test_lammps_on_two_ranks_settles_the_scene_with_every_particle(tmp_path):
 
 # --------------------------------------------------------------------------- YADE (yade.mpy)
 
+@pytest.mark.serial
 def test_yade_on_two_mpi_processes_settles_with_every_particle_and_contacts_that_match_the_geometry(tmp_path):
     scene = load_scene(TINY).with_overrides({"checks.ranks": 2})
     out = tmp_path / "out"

@@ -151,6 +151,7 @@ WIDE = {  # 3456 particles (auto: 2 threads where 2 cores are free) of which one
     "stopping.max_time": 1e-3}
 
 
+@pytest.mark.serial
 @pytest.mark.parametrize("asked, environment, over", [(2, "1", {}), (1, "2", {}), ("auto", "1", WIDE)])
 def test_a_deposition_runs_yade_with_the_scene_s_threads_and_records_them(tmp_path, asked, environment, over):
     """A fresh process (as experiments/deposit.py is): the scene's count wins over the

@@ -132,6 +132,7 @@ def test_psd_width_is_the_number_sd_over_mean_and_groups_a_size_study(tmp_path):
     assert [r.x[0] for r in rows] == pytest.approx([0.0, 0.140996], rel=1e-5)
 
 
+@pytest.mark.serial
 def test_a_tiny_table_through_yade_batch_and_the_aggregation(tmp_path):
     """Two good rows, an invalid scene field and a cell that is not Python: the report has both
     results and both errors (the bad cell's error.json too), the command exits 3 naming the
