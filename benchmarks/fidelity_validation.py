@@ -502,7 +502,12 @@ def main():
     a = ap.parse_args()
     if a.paired:
         paired_timing(a.paired_scenes, a.paired, a.out, log=lambda m: print(m, flush=True))
-        make_report(a.out, seeds=SEEDS)
+        if collect(a.out, SEEDS):
+            make_report(a.out, seeds=SEEDS)
+        else:  # a report made from pairs alone would blank the validation's tables
+            print(f"{a.out} holds none of the validation's runs: {REPORT} left as it is; the pairs are in "
+                  f"{os.path.join(a.out, 'paired.json')}:", flush=True)
+            print("\n".join(paired_table(paired_rows(a.out))), flush=True)
         return
     if not a.report:
         stop = None
