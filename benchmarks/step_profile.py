@@ -29,8 +29,8 @@ seed 1, one thread), not on a bed tiled at rest (``benchmarks/step_cost.py``):
 
     nice -n 10 /usr/bin/python3 benchmarks/step_profile.py --states
     nice -n 10 /usr/bin/python3 benchmarks/step_profile.py --options 0.09 --rounds 7 --steps 800
-    nice -n 10 /usr/bin/python3 benchmarks/step_profile.py --callgrind 0.09 --steps 100
-    nice -n 10 /usr/bin/python3 benchmarks/step_profile.py --callgrind 0.1 --steps 100 --cache-sim
+    nice -n 10 /usr/bin/python3 benchmarks/step_profile.py --callgrind 0.09 --steps 101
+    nice -n 10 /usr/bin/python3 benchmarks/step_profile.py --callgrind 0.1 --steps 101 --cache-sim
     nice -n 10 /usr/bin/python3 benchmarks/step_profile.py --lammps experiments/scenes/validation/reference_bench.toml
 
 Prints markdown tables and writes ``results/bench/step_profile/*.json``; the report is
@@ -246,10 +246,11 @@ def callgrind(t, steps, cache_sim=False):
     collider's full sort, is).  Deterministic: the load of the machine does not enter it."""
     os.makedirs(OUT, exist_ok=True)
     data = os.path.join(OUT, f"callgrind_{t:.3f}{'_cache' if cache_sim else ''}.out")
-    child = ("import sys; sys.path.insert(0, %r); from yadelib import engine; O = engine.O; O.load(%r); O.run(%d, True); "
-             "n = sum(1 for b in O.bodies if b.shape.__class__.__name__ == 'Sphere'); "
-             "print('STEPS', n, len(O.interactions), sum(1 for i in O.interactions if i.isReal), O.engines[1].numAction)"
-             % (ROOT, state_path(t), steps))
+    # YADE alone, not yadelib: yadelib's laws import scipy, whose scipy.stats fails to start under valgrind
+    child = ("import sys; sys.path.insert(0, %r); import yade; from yade.wrapper import Omega; O = Omega(); O.load(%r); "
+             "c0 = O.engines[1].numAction; O.run(%d, True); n = sum(1 for b in O.bodies if b.shape.__class__.__name__ == 'Sphere'); "
+             "print('STEPS', n, len(O.interactions), sum(1 for i in O.interactions if i.isReal), O.engines[1].numAction - c0)"
+             % (YADE_LIB + "/py", state_path(t), steps))
     cmd = ["valgrind", "--tool=callgrind", "--toggle-collect=yade::Scene::moveToNextTimeStep()",
            f"--callgrind-out-file={data}"] + (["--cache-sim=yes"] if cache_sim else []) + [PY, "-c", child]
     proc = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ, OMP_NUM_THREADS="1"))
