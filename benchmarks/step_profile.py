@@ -23,6 +23,8 @@ seed 1, one thread), not on a bed tiled at rest (``benchmarks/step_cost.py``):
   overlap).  Deterministic, so the load of the machine does not enter it; ``--ns`` (CPU per
   particle-step measured apart) turns the shares into ns, on the assumption that every group
   runs at the same instructions per cycle (the misses column says where that is doubtful).
+  ``--variant NAME`` applies one of ``VARIANTS`` after the load: its instructions against
+  the base's, without the noise of timing.
 * ``--lammps SCENE`` (a scene file, not a state): the suite's LAMMPS input of the scene
   (``yadelib.lammps``) run with LAMMPS' timing summary of each ``run`` on: its split into
   Pair, Neigh, Comm, Modify, ..., ns per particle-step and per neighbour pair of its half list.
@@ -31,6 +33,7 @@ seed 1, one thread), not on a bed tiled at rest (``benchmarks/step_cost.py``):
     nice -n 10 /usr/bin/python3 benchmarks/step_profile.py --options 0.09 --rounds 7 --steps 800
     nice -n 10 /usr/bin/python3 benchmarks/step_profile.py --callgrind 0.09 --steps 101
     nice -n 10 /usr/bin/python3 benchmarks/step_profile.py --callgrind 0.1 --steps 101 --cache-sim
+    nice -n 10 /usr/bin/python3 benchmarks/step_profile.py --callgrind 0.09 --steps 101 --variant "collider verletDist x 2"
     nice -n 10 /usr/bin/python3 benchmarks/step_profile.py --lammps experiments/scenes/validation/reference_bench.toml
 
 Prints markdown tables and writes ``results/bench/step_profile/*.json``; the report is
@@ -239,18 +242,22 @@ def parse_callgrind(data, cache_sim=False):
     return totals, program
 
 
-def callgrind(t, steps, cache_sim=False):
+def callgrind(t, steps, cache_sim=False, variant=None):
     """Instructions (and with ``cache_sim`` the simulated L1 data-cache misses) of ``steps`` steps of a state,
     per function, from valgrind's callgrind collecting inside ``Scene::moveToNextTimeStep`` only
     (the load of the state and Python are not counted; the first step after the load, with the
-    collider's full sort, is).  Deterministic: the load of the machine does not enter it."""
+    collider's full sort, is).  Deterministic: the load of the machine does not enter it.
+    ``variant``: a name of VARIANTS, whose line is run after the load (an option's instructions
+    against the base's, without the noise of timing)."""
     os.makedirs(OUT, exist_ok=True)
-    data = os.path.join(OUT, f"callgrind_{t:.3f}{'_cache' if cache_sim else ''}.out")
+    tag = "" if variant is None else "_" + re.sub(r"[^a-zA-Z0-9]+", "_", variant).strip("_")
+    data = os.path.join(OUT, f"callgrind_{t:.3f}{'_cache' if cache_sim else ''}{tag}.out")
+    line = VARIANTS[variant] if variant is not None else "pass"
     # YADE alone, not yadelib: yadelib's laws import scipy, whose scipy.stats fails to start under valgrind
-    child = ("import sys; sys.path.insert(0, %r); import yade; from yade.wrapper import Omega; O = Omega(); O.load(%r); "
+    child = ("import sys; sys.path.insert(0, %r); import yade; from yade.wrapper import Omega; O = Omega(); O.load(%r); %s; "
              "c0 = O.engines[1].numAction; O.run(%d, True); n = sum(1 for b in O.bodies if b.shape.__class__.__name__ == 'Sphere'); "
              "print('STEPS', n, len(O.interactions), sum(1 for i in O.interactions if i.isReal), O.engines[1].numAction - c0)"
-             % (YADE_LIB + "/py", state_path(t), steps))
+             % (YADE_LIB + "/py", state_path(t), line, steps))
     cmd = ["valgrind", "--tool=callgrind", "--toggle-collect=yade::Scene::moveToNextTimeStep()",
            f"--callgrind-out-file={data}"] + (["--cache-sim=yes"] if cache_sim else []) + [PY, "-c", child]
     proc = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ, OMP_NUM_THREADS="1"))
@@ -265,7 +272,7 @@ def callgrind(t, steps, cache_sim=False):
              "instructions_per_interaction": v[0] / (steps_collected * ni),
              "l1_data_misses_per_particle_step": v[1] / (steps_collected * n) if cache_sim else None}
             for g, v in totals.items()]
-    return {"state_time_s": t, "steps": steps, "spheres": n, "interactions": ni, "contacts": nr, "collider_runs": collider_runs,
+    return {"state_time_s": t, "variant": variant, "steps": steps, "spheres": n, "interactions": ni, "contacts": nr, "collider_runs": collider_runs,
             "instructions_per_particle_step": total_ir / (steps_collected * n),
             "l1_data_misses_per_particle_step": program[1] / (steps_collected * n) if cache_sim else None,
             "rows": rows}
@@ -275,7 +282,7 @@ def callgrind_table(res, ns_per_particle_step=None):
     """Markdown; with ``ns_per_particle_step`` (CPU measured apart) each group's ns, taking the
     instructions' shares as the time's (they differ where cache misses differ: the misses column)."""
     cache = res["l1_data_misses_per_particle_step"] is not None
-    lines = [f"State t = {res['state_time_s']} s: {res['spheres']} spheres, {res['interactions']} interactions "
+    lines = [f"State t = {res['state_time_s']} s{', variant ' + repr(res['variant']) if res.get('variant') else ''}: {res['spheres']} spheres, {res['interactions']} interactions "
              f"({res['interactions'] / res['spheres']:.2f} per sphere), of them {res['contacts']} contacts "
              f"({res['contacts'] / res['spheres']:.2f} per sphere); {res['steps']} steps, {res['collider_runs']} collider runs; "
              f"{res['instructions_per_particle_step']:.0f} instructions per particle-step"
@@ -348,6 +355,7 @@ def main():
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--callgrind", type=float, metavar="T", help="state time [s]: instructions per function (valgrind)")
     ap.add_argument("--cache-sim", action="store_true", help="with --callgrind: simulate the caches too")
+    ap.add_argument("--variant", default=None, help="with --callgrind: one name of VARIANTS, run after the load")
     ap.add_argument("--ns", type=float, default=None, help="with --callgrind: CPU ns per particle-step measured apart")
     ap.add_argument("--lammps", metavar="SCENE", help="a scene file: LAMMPS' own timing of its deposition")
     a = ap.parse_args()
@@ -370,8 +378,12 @@ def main():
             json.dump(res, f, indent=1)
         print("\n".join(options_table(res)))
     if a.callgrind is not None:
-        res = callgrind(a.callgrind, a.steps, a.cache_sim)
-        with open(os.path.join(OUT, f"callgrind_{a.callgrind:.3f}{'_cache' if a.cache_sim else ''}.json"), "w") as f:
+        if a.variant is not None and a.variant not in VARIANTS:
+            print(f"--variant: unknown {a.variant!r}; known: {list(VARIANTS)}", file=sys.stderr)
+            sys.exit(2)
+        res = callgrind(a.callgrind, a.steps, a.cache_sim, a.variant)
+        tag = "" if a.variant is None else "_" + re.sub(r"[^a-zA-Z0-9]+", "_", a.variant).strip("_")
+        with open(os.path.join(OUT, f"callgrind_{a.callgrind:.3f}{'_cache' if a.cache_sim else ''}{tag}.json"), "w") as f:
             json.dump(res, f, indent=1)
         print("\n".join(callgrind_table(res, a.ns)))
     if a.lammps:
