@@ -4,7 +4,7 @@ costs; and the cost of one large pass (particle-steps per CPU second, wall and C
 
     nice -n 10 /usr/bin/python3 benchmarks/spread_fidelity.py [--scene experiments/scenes/spread_small.toml] \
         [--seeds 1 2 3] [--settings converged fast fast_soft ...] [--runs results/spread_fidelity] \
-        [--report reports/spreading]
+        [--report reports/spreading] [--report-only]
     nice -n 10 /usr/bin/python3 benchmarks/spread_fidelity.py --pass experiments/scenes/spread_10k.toml \
         [--runs results/spread_fidelity] [--report reports/spreading]
 
@@ -89,6 +89,23 @@ def describe(scene) -> str:
             f"KE* < {scene.stopping.ke_threshold:g}")
 
 
+def spin_numbers(folder) -> dict:
+    """Of the spread layer's final kinetic energy, the share in spin about the vertical
+    (``ke_spin_z_share``: sum 1/5 m r^2 w_z^2 / KE), and the largest |w_z| [rad/s]: what holds KE* at
+    its floor when the spheres are otherwise at rest."""
+    import numpy as np
+
+    from yadelib.bed import Bed, sphere_kinetic_energy
+
+    bed = Bed.load(os.path.join(folder, "bed.npz"))
+    rho = np.array([bed.scene["materials"][name]["density"] for name in bed.material_names])[bed.material_ids]
+    m, r, w = 4.0 / 3.0 * np.pi * bed.radii ** 3 * rho, bed.radii, bed.angular_velocities
+    ke = sphere_kinetic_energy(m, r, bed.velocities, w)
+    spin = 0.2 * float(np.sum(m * r ** 2 * w[:, 2] ** 2))
+    return {"ke_spin_z_share": spin / ke if ke > 0 else float("nan"),
+            "max_vertical_spin": float(np.max(np.abs(w[:, 2]))) if len(w) else 0.0}
+
+
 def paired(records, setting, key, relative=False):
     """Same-seed differences ``setting`` - ``AGAINST`` of ``key`` (relative to the converged value
     when ``relative``)."""
@@ -166,6 +183,39 @@ def _d(row, key, spec):
     return _pm(st, spec) + ("" if not math.isfinite(hw) else f", 95 %: ±{hw:{spec.lstrip('+')}}")
 
 
+NOTES = """\
+* **The KE\\* floor of a spread layer.** Spheres the blade leaves spinning about the vertical keep their
+  spin (neither engine has twisting resistance; rolling resistance stops rolling, not spin): the share of the
+  final kinetic energy in spin about z is in the table of runs. A first converged run at KE\\* < 1e-5 sat at
+  KE\\* = 8.8e-5 from t = 0.097 s on and was stopped at t = 0.124 s (700 s of wall time); it would have run to
+  `stopping.max_time` = 0.5 s. So the converged point here stops at KE\\* < 1e-4, and every setting with
+  KE\\* < 1e-4 is capped at 0.15 s of simulated time (`CAP`; a run that reaches it is "not settled" and
+  is measured as it lies, at rest but for the spin)."""
+
+
+def conclusions(rows) -> list:
+    """One line per setting: its verdicts, the resolution of its paired differences against the
+    budget, and its CPU against converged."""
+    out = []
+    for r in rows:
+        if r["setting"] == AGAINST:
+            continue
+        parts = []
+        for key, name, tol in (("layer_packing_fraction", "φ", 0.005), ("coverage", "coverage", 0.01)):
+            d = r["d_" + key]
+            if not d["n"]:
+                continue
+            hw = d["ci95_half_width"]
+            res = ("" if not math.isfinite(hw) else
+                   f"; the 95 % interval (±{hw:.4f}) is {'narrower' if hw < tol else 'wider'} than the budget ±{tol:g}, "
+                   f"so {'the verdict is resolved' if hw < tol else 'a difference below the budget cannot be resolved with these seeds'}")
+            parts.append(f"{name} {d['mean']:+.4f} ± {d['sd']:.4f} ({d['n']}): {r['verdict_' + key]}{res}")
+        if parts:
+            out.append(f"- `{r['setting']}` ({r['settings']}): " + "; ".join(parts)
+                       + f". CPU {r['cpu_time_s']['mean']:.0f} s a pass; the converged pass takes {r['speedup_vs_converged']:.1f}× as much.")
+    return out
+
+
 def fidelity_markdown(command, scene, rows, records, missing) -> str:
     conv = next((r for r in rows if r["setting"] == AGAINST), None)
     lines = [f"# Fidelity of a spreading pass: `{scene.name}`", "",
@@ -200,17 +250,19 @@ def fidelity_markdown(command, scene, rows, records, missing) -> str:
             f"{_pm(r['surface_rq'], '.2f', 1e6)} | {_d(r, 'surface_rq', '+.1%')} | "
             f"{_pm(r['cpu_time_s'], '.0f')} | {r['speedup_vs_converged']:.1f} | "
             f"{_pm(r['particle_steps'], '.3g')} | {_pm(r['particle_steps_per_cpu_s'], '.3g')} |")
+    lines += ["", "## What this shows", "", *conclusions(rows), "", NOTES]
     if conv:
         lines += ["", f"Seed-to-seed s.d. of the converged layer itself: φ {conv['layer_packing_fraction']['sd']:.4f}, "
                       f"coverage {conv['coverage']['sd']:.4f} (n = {conv['n']})."]
     lines += ["", "## Every run", "",
               "| setting | seed | status | layer φ | coverage | mass per area [kg/m²] | Rq [µm] | on plate | "
-              "past edge | steps | CPU [s] |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+              "past edge | steps | CPU [s] | final KE: share in spin about z | largest \\|ω_z\\| [rad/s] |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in sorted(records, key=lambda r: (list(SETTINGS).index(r["setting"]), r["seed"])):
         lines.append(f"| `{r['setting']}` | {r['seed']} | {r['status']} | {r['layer_packing_fraction']:.4f} | "
                      f"{r['coverage']:.4f} | {r['mass_per_area']:.4f} | {r['surface_rq'] * 1e6:.2f} | "
                      f"{r['particles_on_plate']} | {r['particles_past_edge']} | {r['steps']} | "
-                     f"{r['cpu_time_s']:.0f} |")
+                     f"{r['cpu_time_s']:.0f} | {r['ke_spin_z_share']:.3f} | {r['max_vertical_spin']:.3g} |")
     commits = sorted({str(r.get("git_commit")) for r in records})
     lines += ["", "Code of the runs (their beds' provenance): " + ", ".join(f"`{c}`" for c in commits) + "."]
     return "\n".join(lines) + "\n"
@@ -225,11 +277,15 @@ def fidelity_study(args, scene):
         for setting in args.settings:
             at = scene_at(scene, setting)
             folder = os.path.join(runs, f"{setting}_s{seed}")
-            run_one("yade", scene_path, seed, args.set + SETTINGS[setting], folder, os.path.join(runs, "runs.log"),
-                    at.with_overrides({"seed": seed}).identity())
-            if os.path.exists(os.path.join(folder, "layer.json")) and os.path.exists(os.path.join(folder, "bed.npz")):
+            scene_id = at.with_overrides({"seed": seed}).identity()
+            if not args.report_only:
+                run_one("yade", scene_path, seed, args.set + SETTINGS[setting], folder, os.path.join(runs, "runs.log"),
+                        scene_id)
+            done = os.path.join(folder, "layer.json")
+            if (os.path.exists(done) and os.path.exists(os.path.join(folder, "bed.npz"))
+                    and json.load(open(done)).get("scene_id") == scene_id):
                 r = run_record(folder, "yade")
-                r.update(setting=setting, settings_text=describe(at))
+                r.update(setting=setting, settings_text=describe(at), **spin_numbers(folder))
                 records.append(r)
             else:
                 missing.append(f"{setting} seed {seed}")
@@ -327,6 +383,8 @@ def main(argv=None):
     ap.add_argument("--set", action="append", default=[], metavar="PATH=VALUE")
     ap.add_argument("--pass", dest="pass_scene", default=None, metavar="SCENE",
                     help="run one pass of SCENE and report its cost instead of the fidelity study")
+    ap.add_argument("--report-only", action="store_true",
+                    help="run nothing: the report from the runs already in --runs (the others listed as missing)")
     ap.add_argument("--runs", default="results/spread_fidelity")
     ap.add_argument("--report", default="reports/spreading")
     args = ap.parse_args(argv)
