@@ -55,11 +55,10 @@ from yadelib.fileio import atomic_write  # noqa: E402
 
 REFERENCE_PRESET = ['fidelity.preset="reference"', "fidelity.stiffness_factor=0"]
 CAP = ["stopping.max_time=0.15"]
-"""A spread layer's KE* has a floor: spheres left spinning about the vertical keep their spin (no
-twisting resistance in either engine), and converged seed 1 sat at KE* = 8.8e-5 from t = 0.097 s on, its
-spheres at rest otherwise, so KE* < 1e-5 would run to stopping.max_time = 0.5 s (25 min of one core at
-0.05 T_R).  Settings with KE* < 1e-4 are capped at 0.15 s of simulated time (a pass at the fast settings
-ends at 0.08 s): a run that reaches the cap is "not settled" and is measured as it lies."""
+"""A spread layer's KE* has a floor (``NOTES``): converged seed 1 sat at KE* = 8.815e-5 from t = 0.097 s
+on, so KE* < 1e-5 would run to stopping.max_time = 0.5 s (25 min of one core at 0.05 T_R).  Settings
+with KE* < 1e-4 are capped at 0.15 s of simulated time (a pass at the fast settings ends at 0.08 s): a
+run that reaches the cap is "not settled" and is measured as it lies."""
 SETTINGS = {
     "converged": REFERENCE_PRESET + ["time_step.fraction=0.05"] + CAP,
     "reference": REFERENCE_PRESET + CAP,
@@ -184,13 +183,16 @@ def _d(row, key, spec):
 
 
 NOTES = """\
-* **The KE\\* floor of a spread layer.** Spheres the blade leaves spinning about the vertical keep their
-  spin (neither engine has twisting resistance; rolling resistance stops rolling, not spin): the share of the
-  final kinetic energy in spin about z is in the table of runs. A first converged run at KE\\* < 1e-5 sat at
-  KE\\* = 8.8e-5 from t = 0.097 s on and was stopped at t = 0.124 s (700 s of wall time); it would have run to
-  `stopping.max_time` = 0.5 s. So the converged point here stops at KE\\* < 1e-4, and every setting with
-  KE\\* < 1e-4 is capped at 0.15 s of simulated time (`CAP`; a run that reaches it is "not settled" and
-  is measured as it lies, at rest but for the spin)."""
+* **The KE\\* floor of a spread layer.** A first converged run (seed 1) at KE\\* < 1e-5 sat at KE\\* =
+  8.815e-5, the same to four digits at every check from t = 0.097 s to 0.124 s, when it was stopped (700 s
+  of wall time); it would have run on to `stopping.max_time` = 0.5 s, 25 min of one core at 0.05 T_R. What
+  holds it was not established. At the end of the same seed at KE\\* < 1e-4, 51 % of the kinetic energy was
+  in one sphere of the second layer near the plate's far edge moving at 4 mm/s, 23 % in two more beside it, and
+  25 % in spin about z of spheres lying on the plate (|ω_z| up to 69 rad/s; neither engine has twisting
+  resistance, so nothing stops that spin but sliding friction at the plate). So the converged point here
+  stops at KE\\* < 1e-4, and every setting with KE\\* < 1e-4 is capped at 0.15 s of simulated time (`CAP`;
+  a run that reaches it is "not settled" and is measured as it lies). The share in spin about z of every
+  run is in the table of runs."""
 
 
 def conclusions(rows) -> list:
