@@ -185,14 +185,14 @@ def _d(row, key, spec):
 NOTES = """\
 * **The KE\\* floor of a spread layer.** A first converged run (seed 1) at KE\\* < 1e-5 sat at KE\\* =
   8.815e-5, the same to four digits at every check from t = 0.097 s to 0.124 s, when it was stopped (700 s
-  of wall time); it would have run on to `stopping.max_time` = 0.5 s, 25 min of one core at 0.05 T_R. What
-  holds it was not established. At the end of the same seed at KE\\* < 1e-4, 51 % of the kinetic energy was
-  in one sphere of the second layer near the plate's far edge moving at 4 mm/s, 23 % in two more beside it, and
-  25 % in spin about z of spheres lying on the plate (|ω_z| up to 69 rad/s; neither engine has twisting
-  resistance, so nothing stops that spin but sliding friction at the plate). So the converged point here
-  stops at KE\\* < 1e-4, and every setting with KE\\* < 1e-4 is capped at 0.15 s of simulated time (`CAP`;
-  a run that reaches it is "not settled" and is measured as it lies). The share in spin about z of every
-  run is in the table of runs."""
+  of wall time); it would have run on to `stopping.max_time` = 0.5 s, 25 min of one core at 0.05 T_R. So
+  the converged point here stops at KE\\* < 1e-4, and every setting with KE\\* < 1e-4 is capped at 0.15 s
+  of simulated time (`CAP`; a run that reaches it is "not settled" and is measured as it lies). Converged
+  seed 3 reached the cap at KE\\* = 1.4e-4 with all but 1e-7 of its kinetic energy in spin about z of
+  spheres on the plate (|ω_z| up to 394 rad/s): a spin about the contact normal moves no point of the
+  contact, and neither engine has twisting resistance, so nothing in the contact law slows it. At the end of converged seed 1 (settled, KE\\* < 1e-4) 25 %
+  was in such spin and 74 % in three second-layer spheres near the plate's far edge moving at 1-4 mm/s.
+  The share in spin about z of every run is in the table of runs."""
 
 
 def conclusions(rows) -> list:
