@@ -8,14 +8,14 @@ costs; and the cost of one large pass (particle-steps per CPU second, wall and C
     nice -n 10 /usr/bin/python3 benchmarks/spread_fidelity.py --pass experiments/scenes/spread_10k.toml \
         [--runs results/spread_fidelity] [--report reports/spreading]
 
-Settings (``SETTINGS``; each is a list of ``--set`` assignments on the scene as written, which is
-``fidelity = "fast"`` for spread_small):
+Settings (``SETTINGS``; each is a list of ``--set`` assignments on the scene as written, which for
+spread_small is ``fidelity = "fast"`` with ``stiffness_factor = 1`` and, since this benchmark, ``ke_threshold = 1e-4``):
 
 - ``converged``: the reference preset (E as written), dt = 0.05 T_R, KE* < 1e-4: the run every
   difference is taken against (the calibration's converged time step, reports/speed_error/; its KE* < 1e-5
   lies below the floor a spread layer's spinning spheres keep, ``CAP``);
 - ``reference``: the reference preset, dt = 0.1 T_R, KE* < 1e-4;
-- ``fast``: the scene as written (spread_small: the fast preset with ``stiffness_factor = 1``:
+- ``fast``: the fast preset with the scene's stiffness factor and the preset's KE* (spread_small:
   E x 1, 0.6 T_R, KE* < 1e-3);
 - ``fast_soft``: the fast preset's own softening (E x 0.3 on spread_small), 0.6 T_R, KE* < 1e-3;
 - ``fast_ke1e-4``: as ``fast`` with KE* < 1e-4; ``fast_dt0.3``: as ``fast`` with 0.3 T_R.
@@ -53,7 +53,9 @@ from yadelib import fidelity, laws  # noqa: E402
 from yadelib.config import ConfigError, load_scene  # noqa: E402
 from yadelib.fileio import atomic_write  # noqa: E402
 
-REFERENCE_PRESET = ['fidelity.preset="reference"', "fidelity.stiffness_factor=0"]
+REFERENCE_PRESET = ['fidelity.preset="reference"', "fidelity.stiffness_factor=0", "fidelity.ke_threshold=0"]
+PRESET_KE = ["fidelity.ke_threshold=0"]
+"""The fast preset's own KE* threshold (0 = computed, 1e-3), whatever the scene overrides."""
 CAP = ["stopping.max_time=0.15"]
 """A spread layer's KE* has a floor (``NOTES``): converged seed 1 sat at KE* = 8.815e-5 from t = 0.097 s
 on, so KE* < 1e-5 would run to stopping.max_time = 0.5 s (25 min of one core at 0.05 T_R).  Settings
@@ -62,12 +64,17 @@ run that reaches the cap is "not settled" and is measured as it lies."""
 SETTINGS = {
     "converged": REFERENCE_PRESET + ["time_step.fraction=0.05"] + CAP,
     "reference": REFERENCE_PRESET + CAP,
-    "fast": [],
-    "fast_soft": ["fidelity.stiffness_factor=0"],
+    "fast": PRESET_KE,
+    "fast_soft": ["fidelity.stiffness_factor=0"] + PRESET_KE,
     "fast_ke1e-4": ["fidelity.ke_threshold=1e-4"] + CAP,
-    "fast_dt0.3": ["fidelity.time_step_fraction=0.3"],
+    "fast_dt0.3": ["fidelity.time_step_fraction=0.3"] + PRESET_KE,
 }
 AGAINST = "converged"
+CHOSEN = "fast_ke1e-4"
+"""The setting experiments/scenes/spread_small.toml uses (its [fidelity]: stiffness_factor 1, ke_threshold 1e-4)."""
+BETWEEN = (("fast", "fast_ke1e-4"), ("fast", "fast_dt0.3"), ("fast", "fast_soft"))
+"""Pairs of settings compared seed by seed with each other: a pair that shares its trajectory up to a
+point (the same E and dt, another KE* stop) differs by less scatter than either does from converged."""
 BUDGET = {"layer_packing_fraction": ("abs", 0.005), "coverage": ("abs", 0.01), "mass_per_area": ("rel", None),
           "surface_rq": ("rel", None)}
 """The compared layer quantities: φ within ±0.005 and coverage within ±0.01 of converged (issue 15,
@@ -105,13 +112,13 @@ def spin_numbers(folder) -> dict:
             "max_vertical_spin": float(np.max(np.abs(w[:, 2]))) if len(w) else 0.0}
 
 
-def paired(records, setting, key, relative=False):
-    """Same-seed differences ``setting`` - ``AGAINST`` of ``key`` (relative to the converged value
+def paired(records, setting, key, relative=False, against=AGAINST):
+    """Same-seed differences ``setting`` - ``against`` of ``key`` (relative to ``against``'s value
     when ``relative``)."""
     by = {(r["setting"], r["seed"]): r for r in records}
     out = []
     for (st, seed), r in sorted(by.items()):
-        c = by.get((AGAINST, seed))
+        c = by.get((against, seed))
         if st != setting or c is None or r.get(key) is None or c.get(key) is None:
             continue
         d = r[key] - c[key]
@@ -195,6 +202,24 @@ NOTES = """\
   The share in spin about z of every run is in the table of runs."""
 
 
+def between_lines(records, rows) -> list:
+    """Seed-by-seed differences between the settings of ``BETWEEN`` that were run."""
+    have = {r["setting"] for r in rows if r["n"]}
+    out = []
+    for a, b in BETWEEN:
+        if a not in have or b not in have:
+            continue
+        parts = []
+        for key, name in (("layer_packing_fraction", "φ"), ("coverage", "coverage")):
+            st = seed_statistics(paired(records, a, key, against=b))
+            if st.n:
+                hw = half_width(st)
+                parts.append(f"{name} {st.mean:+.4f} ± {st.sd:.4f} ({st.n})"
+                             + ("" if not math.isfinite(hw) else f", 95 %: ±{hw:.4f}"))
+        out.append(f"- `{a}` − `{b}`, seed by seed: " + "; ".join(parts) + ".")
+    return out
+
+
 def conclusions(rows) -> list:
     """One line per setting: its verdicts, the resolution of its paired differences against the
     budget, and its CPU against converged."""
@@ -252,7 +277,10 @@ def fidelity_markdown(command, scene, rows, records, missing) -> str:
             f"{_pm(r['surface_rq'], '.2f', 1e6)} | {_d(r, 'surface_rq', '+.1%')} | "
             f"{_pm(r['cpu_time_s'], '.0f')} | {r['speedup_vs_converged']:.1f} | "
             f"{_pm(r['particle_steps'], '.3g')} | {_pm(r['particle_steps_per_cpu_s'], '.3g')} |")
-    lines += ["", "## What this shows", "", *conclusions(rows), "", NOTES]
+    lines += ["", "## What this shows", "", *conclusions(rows), "", *between_lines(records, rows),
+              f"- **The default spreading scene** (`experiments/scenes/spread_small.toml`) uses `{CHOSEN}` "
+              f"({next((r['settings'] for r in rows if r['setting'] == CHOSEN), '-')}) through the fast preset "
+              "(its `[fidelity]` overrides `stiffness_factor` and `ke_threshold`; no literal Δt).", "", NOTES]
     if conv:
         lines += ["", f"Seed-to-seed s.d. of the converged layer itself: φ {conv['layer_packing_fraction']['sd']:.4f}, "
                       f"coverage {conv['coverage']['sd']:.4f} (n = {conv['n']})."]

@@ -20,6 +20,7 @@ TINY = {  # the small spreading scene cut down: 60 spheres
     "box.height": 1.0e-3, "insertion.x_min": 110e-6, "insertion.x_max": 400e-6, "insertion.z_bottom": 250e-6,
     "insertion.z_top": 550e-6, "insertion.group_size": 30, "insertion.target_value": 60, "plate.length_x": 600e-6,
     "recoater.x_end": 700e-6, "recoater.speed": 0.1, "stopping.max_time": 0.06,
+    "fidelity.ke_threshold": 1e-3,  # the preset's, not the scene's 1e-4: these passes test mechanics, in seconds
 }
 
 
