@@ -344,21 +344,24 @@ def one_pass(args, scene):
 
     name = scene.name
     folder = os.path.abspath(os.path.join(HERE, args.runs, f"pass_{name}"))
-    if os.path.exists(os.path.join(folder, "layer.json")):
-        print(f"spread_fidelity: {folder} holds a finished pass; remove it to run again", file=sys.stderr)
-        return 2
     argv = ["--scene", args.pass_scene, "--out", folder, "--no-vtk"] + [x for s in args.set for x in ("--set", s)]
-    wall0, ru0 = time.time(), resource.getrusage(resource.RUSAGE_SELF)
-    status = spread.main(argv)
-    wall, ru = time.time() - wall0, resource.getrusage(resource.RUSAGE_SELF)
-    from yadelib.provenance import peak_resident_set_bytes
+    if args.report_only:  # the page from a finished pass's folder; its process's figures are not known then
+        status, wall, cpu_process, peak = None, None, None, None
+    else:
+        if os.path.exists(os.path.join(folder, "layer.json")):
+            print(f"spread_fidelity: {folder} holds a finished pass; remove it or add --report-only", file=sys.stderr)
+            return 2
+        wall0, ru0 = time.time(), resource.getrusage(resource.RUSAGE_SELF)
+        status = spread.main(argv)
+        wall, ru = time.time() - wall0, resource.getrusage(resource.RUSAGE_SELF)
+        from yadelib.provenance import peak_resident_set_bytes
 
-    peak = peak_resident_set_bytes()
+        peak = peak_resident_set_bytes()
+        cpu_process = (ru.ru_utime - ru0.ru_utime) + (ru.ru_stime - ru0.ru_stime)
     if not os.path.exists(os.path.join(folder, "layer.json")):
         print(f"spread_fidelity: the pass gave no layer (exit {status})", file=sys.stderr)
         return 3
     rec = run_record(folder, "yade")
-    cpu_process = (ru.ru_utime - ru0.ru_utime) + (ru.ru_stime - ru0.ru_stime)
     out = {"scene": name, "exit_status": status, "settings": describe(scene), "particles_in": rec["particles_in"],
            "process_wall_s": wall, "process_cpu_s": cpu_process, "peak_resident_set_bytes": peak,
            "load_average_1min_at_end": os.getloadavg()[0], **{k: rec.get(k) for k in (
@@ -368,7 +371,7 @@ def one_pass(args, scene):
                "particles_in_front", "particles_past_edge", "n_particles_in_window", "git_commit")}}
     out["particle_steps_per_wall_s"] = out["particle_steps"] / out["wall_time_s"] if out["wall_time_s"] else None
     command = "nice -n 10 /usr/bin/python3 benchmarks/spread_fidelity.py " + shlex.join(
-        ["--pass", args.pass_scene] + [x for s in args.set for x in ("--set", s)]
+        ["--pass", args.pass_scene] + [x for s in args.set for x in ("--set", s)] + (["--report-only"] if args.report_only else [])
         + ["--runs", args.runs, "--report", args.report])
     out["command"] = command
     report = os.path.join(HERE, args.report)
@@ -384,24 +387,28 @@ def one_pass(args, scene):
              f"| wall time of the run [s] | {out['wall_time_s']:.0f} |",
              f"| CPU time of the run [s] | {out['cpu_time_s']:.0f} |",
              f"| wall / CPU time of the whole process (imports, measurement, report) [s] | "
-             f"{wall:.0f} / {cpu_process:.0f} |",
+             f"{_n(wall, '.0f')} / {_n(cpu_process, '.0f')} |",
              f"| wall time of the traverse alone [s] | {out['traverse_wall_s']:.0f} |",
              f"| time steps (Δt {out['dt_s']:.3g} s) | {out['steps']} |",
              f"| particle-steps | {out['particle_steps']:.4g} |",
              f"| particle-steps per CPU second | {out['particle_steps_per_cpu_s']:.3g} |",
              f"| particle-steps per wall second | {out['particle_steps_per_wall_s']:.3g} |",
-             f"| peak resident set [MiB] | {peak / 2 ** 20:.0f} |",
+             f"| peak resident set [MiB] | {_n(None if peak is None else peak / 2 ** 20, '.0f')} |",
              f"| layer φ (s.d. over cells) | {out['layer_packing_fraction']:.4f} ({out['layer_packing_fraction_sd']:.4f}) |",
              f"| coverage | {out['coverage']:.4f} |",
              f"| surface Rq [µm] | {out['surface_rq'] * 1e6:.2f} |",
-             f"| mass per area [kg/m²] (ratio to nominal) | {out['mass_per_area']:.4f} ({out['mass_per_area_ratio']:.3f}) |",
+             f"| mass per area [kg/m²] (ratio to nominal) | {out['mass_per_area']:.4f} ({_n(out['mass_per_area_ratio'], '.3f')}) |",
              f"| spheres in the window / on the plate / in front / past the edge | {out['n_particles_in_window']} / "
              f"{out['particles_on_plate']} / {out['particles_in_front']} / {out['particles_past_edge']} |",
              "", f"Code: `{out['git_commit']}`; 1-min load average at the end: {out['load_average_1min_at_end']:.2f}."]
     atomic_write(os.path.join(report, f"speed_{name}.md"), "\n".join(lines) + "\n")
     atomic_write(os.path.join(report, f"speed_{name}.json"), json.dumps(out, indent=1, default=str) + "\n")
     print("\n".join(lines))
-    return 0 if status in (0, 3) else 3
+    return 0 if status in (0, 3, None) else 3
+
+
+def _n(v, spec):
+    return "–" if v is None else f"{v:{spec}}"
 
 
 def main(argv=None):
