@@ -90,7 +90,6 @@ def run_lammps(scene_supply, scene_layer, out):
 
     lammps.settle_lines = settle_lines
     bed, supply, account = lammps_spread.spread_layer(scene_supply, out)
-    log = open(os.path.join(out, "log.lammps")).read() if os.path.exists(os.path.join(out, "log.lammps")) else ""
     setup = lammps_spread.spread_setup(scene_supply)
     hist = bed.history or {}
     times, ke = np.asarray(hist.get("time", [])), np.asarray(hist.get("ke_star", []))
@@ -99,7 +98,7 @@ def run_lammps(scene_supply, scene_layer, out):
     k = int(np.argmin(np.abs(times - t_rel))) if t_rel is not None and len(times) else -1
     rec = {"release_time_s": t_rel, "release_ke_star": float(ke[k]) if k >= 0 else None,
            "final_ke_star": float(ke[-1]) if len(ke) else None, "end_time_s": float(times[-1]) if len(times) else None,
-           "status": bed.status, "check_interval_steps": setup.n_check, "log_chars": len(log)}
+           "status": bed.status, "check_interval_steps": setup.n_check}
     rec.update(supply_record(supply, scene_supply))
     rec.update(layer_record(bed, scene_layer, account["particles_on_plate"]))
     return rec
@@ -108,33 +107,29 @@ def run_lammps(scene_supply, scene_layer, out):
 def supply_stats(root):
     """Per run: the supply at its release, from OUT/supply.npz (YADE) or OUT/supply.dump (LAMMPS):
     geometric coordination Z (sphere-sphere overlaps > 0, periodic in y), rms speed [m/s] and rms
-    spin [rad/s], and the spin about z's share of the rotational energy."""
-    from scipy.spatial import cKDTree
-
+    spin [rad/s], and the spin about z's share of the rotational energy.  The periodic width is
+    the run's (``box_length_y_m`` of its split.json)."""
     from yadelib.bed import Bed
+    from yadelib.geometry import sphere_contacts
     from yadelib.lammps import read_dump
 
     print("| run | Z | v rms [mm/s] | w rms [rad/s] | spin-z share |\n|---|---|---|---|---|")
     for path in sorted(glob.glob(os.path.join(root, "*", "split.json"))):
         d = os.path.dirname(path)
+        with open(path) as fh:
+            ly = json.load(fh)["box_length_y_m"]
         if os.path.exists(os.path.join(d, "supply.npz")):
             b = Bed.load(os.path.join(d, "supply.npz"))
             x, r, v, w = np.asarray(b.positions), np.asarray(b.radii), np.asarray(b.velocities), np.asarray(b.angular_velocities)
-            ly = float(b.box_lengths[1])
         else:
             c = read_dump(os.path.join(d, "supply.dump"))
             x = np.column_stack([c["x"], c["y"], c["z"]])
             r, v = np.asarray(c["radius"]), np.column_stack([c["vx"], c["vy"], c["vz"]])
-            w, ly = np.column_stack([c["omegax"], c["omegay"], c["omegaz"]]), 300e-6
-        y = np.mod(x[:, 1], ly)
-        tree = cKDTree(np.column_stack([x[:, 0], y, x[:, 2]]), boxsize=[1e9, ly, 1e9])
-        pairs = tree.query_pairs(2 * r.max(), output_type="ndarray")
-        dx = x[pairs[:, 0]] - x[pairs[:, 1]]
-        dx[:, 1] -= ly * np.round(dx[:, 1] / ly)
-        touching = np.linalg.norm(dx, axis=1) < r[pairs[:, 0]] + r[pairs[:, 1]]
+            w = np.column_stack([c["omegax"], c["omegay"], c["omegaz"]])
+        touching, _ = sphere_contacts(x, r, (0.0, 0.0, 0.0), (0.0, ly, 0.0))
         m = r ** 3
         z_share = float(np.sum(m * r ** 2 * w[:, 2] ** 2) / max(np.sum(m * r ** 2 * np.sum(w ** 2, 1)), 1e-300))
-        print(f"| {os.path.basename(d)} | {2 * touching.sum() / len(r):.3f} | {1e3 * np.sqrt(np.mean(np.sum(v ** 2, 1))):.3f} | "
+        print(f"| {os.path.basename(d)} | {2 * len(touching) / len(r):.3f} | {1e3 * np.sqrt(np.mean(np.sum(v ** 2, 1))):.3f} | "
               f"{np.sqrt(np.mean(np.sum(w ** 2, 1))):.2f} | {z_share:.2f} |")
 
 
@@ -175,6 +170,7 @@ def main(argv=None):
         supply_stats(a.supply_stats)
         return 0
     from yadelib.config import load_scene
+    from yadelib.fileio import atomic_write
 
     for name in ("engine", "ke_supply", "ke_layer", "out"):
         if getattr(a, name) is None:
@@ -185,9 +181,9 @@ def main(argv=None):
     s_lay = base.with_overrides({"fidelity.ke_threshold": a.ke_layer})
     os.makedirs(a.out, exist_ok=True)
     rec = (run_yade if a.engine == "yade" else run_lammps)(s_sup, s_lay, a.out)
-    rec.update(engine=a.engine, seed=a.seed, ke_supply=a.ke_supply, ke_layer=a.ke_layer)
-    with open(os.path.join(a.out, "split.json"), "w") as fh:
-        json.dump(rec, fh, indent=2)
+    rec.update(engine=a.engine, seed=a.seed, ke_supply=a.ke_supply, ke_layer=a.ke_layer,
+               box_length_y_m=base.box.length_y)
+    atomic_write(os.path.join(a.out, "split.json"), json.dumps(rec, indent=2))
     print(json.dumps(rec))
     return 0
 
