@@ -26,9 +26,7 @@ import json
 import os
 import runpy
 import shlex
-import subprocess
 import sys
-import time
 
 import numpy as np
 
@@ -37,6 +35,9 @@ sys.path.insert(0, HERE)
 
 from yadelib.config import load_scene  # noqa: E402
 from yadelib.fileio import atomic_write  # noqa: E402
+
+sys.path.insert(0, os.path.join(HERE, "benchmarks"))
+from spread_engines import cached_run  # noqa: E402  (one run, cached by scene identity)
 
 VARIANTS = {
     "plane": "both walls LAMMPS' plane (R* = R, cap mu_r R F_n): the set-up before",
@@ -96,20 +97,12 @@ def main(argv=None):
             folder = os.path.join(runs, f"{variant}_s{seed}")
             done = os.path.join(folder, "layer.json")
             scene_id = scene.with_overrides({"seed": seed}).identity()
-            if not (os.path.exists(done) and json.load(open(done)).get("scene_id") == scene_id):
-                if os.path.exists(folder):
-                    os.rename(folder, f"{folder}.attempt-{time.time_ns()}")
-                cmd = ["nice", "-n", "10", sys.executable, os.path.abspath(__file__), "--one", variant,
-                       "--scene", scene_path, "--out", folder, "--seed", str(seed)]
-                t0 = time.time()
-                with open(os.path.join(runs, "runs.log"), "a") as fh:
-                    fh.write(f"$ {shlex.join(cmd)}\n")
-                    fh.flush()
-                    proc = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, cwd=HERE,
-                                          env=dict(os.environ, OMP_NUM_THREADS="1"))
-                print(f"{variant} seed {seed}: exit {proc.returncode} in {time.time() - t0:.0f} s", flush=True)
+            cmd = ["nice", "-n", "10", sys.executable, os.path.abspath(__file__), "--one", variant,
+                   "--scene", scene_path, "--out", folder, "--seed", str(seed)]
+            cached_run(cmd, folder, scene_id, os.path.join(runs, "runs.log"), f"{variant} seed {seed}")
             if os.path.exists(done):
-                layers.append(json.load(open(done)))
+                with open(done) as fh:
+                    layers.append(json.load(fh))
             else:
                 missing.append(f"{variant} seed {seed}")
         rows.append((variant, layers))

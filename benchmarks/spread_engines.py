@@ -73,29 +73,45 @@ TOOL_DIFFERENCES = """\
 """
 
 
-def run_one(engine, scene_path, seed, sets, folder, log, scene_id):
-    """Run one (engine, seed) into ``folder`` unless its layer.json exists for the scene of
-    identity ``scene_id``; returns the exit status (0 or 3 give a layer), or None when it was
-    already there.  A layer of another scene (the file changed since) is moved aside too."""
+def layer_done(folder, scene_id) -> bool:
+    """True when ``folder`` holds the layer.json of a run of the scene of identity ``scene_id``."""
     done = os.path.join(folder, "layer.json")
-    if os.path.exists(done) and json.load(open(done)).get("scene_id") == scene_id:
+    if not os.path.exists(done):
+        return False
+    with open(done) as fh:
+        return json.load(fh).get("scene_id") == scene_id
+
+
+def cached_run(cmd, folder, scene_id, log, label):
+    """Run ``cmd`` (which writes ``folder``), appending its output to ``log``, unless ``folder``
+    already holds the layer of the scene of identity ``scene_id``; returns the exit status, or
+    None when it was already there.  A folder without it (a killed run, or a run of the scene
+    before it changed) is moved aside to ``folder``.attempt-<k> first."""
+    if layer_done(folder, scene_id):
         return None
     if os.path.exists(folder):
         k = len(glob.glob(folder + ".attempt-*")) + 1
         os.rename(folder, f"{folder}.attempt-{k}")
-    cmd = ["nice", "-n", "10", "/usr/bin/python3", os.path.join(HERE, ENGINES[engine]), "--scene", scene_path,
-           "--out", folder]
-    cmd += ["--set", f"seed={seed}", "--no-vtk"] if engine == "yade" else ["--seed", str(seed)]
-    for s in sets:
-        cmd += ["--set", s]
     t0 = time.time()
     with open(log, "a") as fh:
         fh.write(f"$ {shlex.join(cmd)}\n")
         fh.flush()
         proc = subprocess.run(cmd, stdout=fh, stderr=subprocess.STDOUT, cwd=HERE,
                               env=dict(os.environ, OMP_NUM_THREADS="1"))
-    print(f"{engine} seed {seed}: exit {proc.returncode} in {time.time() - t0:.0f} s", flush=True)
+    print(f"{label}: exit {proc.returncode} in {time.time() - t0:.0f} s", flush=True)
     return proc.returncode
+
+
+def run_one(engine, scene_path, seed, sets, folder, log, scene_id):
+    """Run one (engine, seed) into ``folder`` unless its layer.json exists for the scene of
+    identity ``scene_id`` (:func:`cached_run`); returns the exit status (0 or 3 give a layer), or
+    None when it was already there."""
+    cmd = ["nice", "-n", "10", "/usr/bin/python3", os.path.join(HERE, ENGINES[engine]), "--scene", scene_path,
+           "--out", folder]
+    cmd += ["--set", f"seed={seed}", "--no-vtk"] if engine == "yade" else ["--seed", str(seed)]
+    for s in sets:
+        cmd += ["--set", s]
+    return cached_run(cmd, folder, scene_id, log, f"{engine} seed {seed}")
 
 
 def run_record(folder, engine):
@@ -171,9 +187,7 @@ def main(argv=None):
         for seed in args.seeds:
             folder = os.path.join(runs, f"{engine}_s{seed}")
             scene_id = scene.with_overrides({"seed": seed}).identity()
-            done = os.path.join(folder, "layer.json")
-            if not os.path.exists(os.path.join(HERE, ENGINES[engine])) and not (
-                    os.path.exists(done) and json.load(open(done)).get("scene_id") == scene_id):
+            if not os.path.exists(os.path.join(HERE, ENGINES[engine])) and not layer_done(folder, scene_id):
                 missing.append(f"{engine} seed {seed} (no {ENGINES[engine]} to run it)")
                 continue
             run_one(engine, scene_path, seed, args.set, folder, os.path.join(runs, "runs.log"), scene_id)

@@ -47,7 +47,7 @@ for p in (HERE, os.path.join(HERE, "benchmarks")):
     if p not in sys.path:
         sys.path.insert(0, p)
 
-from spread_engines import run_one, run_record  # noqa: E402  (one spreading run, cached; its record)
+from spread_engines import layer_done, run_one, run_record  # noqa: E402  (one spreading run, cached; its record)
 from analysis.statistics import seed_statistics  # noqa: E402
 from yadelib import fidelity, laws  # noqa: E402
 from yadelib.config import ConfigError, load_scene  # noqa: E402
@@ -311,9 +311,7 @@ def fidelity_study(args, scene):
             if not args.report_only:
                 run_one("yade", scene_path, seed, args.set + SETTINGS[setting], folder, os.path.join(runs, "runs.log"),
                         scene_id)
-            done = os.path.join(folder, "layer.json")
-            if (os.path.exists(done) and os.path.exists(os.path.join(folder, "bed.npz"))
-                    and json.load(open(done)).get("scene_id") == scene_id):
+            if layer_done(folder, scene_id) and os.path.exists(os.path.join(folder, "bed.npz")):
                 r = run_record(folder, "yade")
                 r.update(setting=setting, settings_text=describe(at), **spin_numbers(folder))
                 records.append(r)
