@@ -519,8 +519,8 @@ def wall_contact_expectation(scene, wall):
 
 
 def _rolling_fit(t, v, v0):
-    """(deceleration [m/s^2], index range) of the linear part of v(t) after a push to ``v0``:
-    from 10 us after the push while v > 0.2 v0."""
+    """Deceleration [m/s^2] of the linear part of v(t) after a push to ``v0``: the slope of v
+    fitted from 10 us after the push while v > 0.2 v0."""
     t, v = np.asarray(t, float), np.asarray(v, float)
     k = (t > t[0] + 1e-5) & (v > 0.2 * v0)
     if k.sum() < 5:
@@ -529,14 +529,13 @@ def _rolling_fit(t, v, v0):
 
 
 def _wall_probe(scene, wall):
+    """(the scene's first component, R [m] of its first size, E* [Pa] against the wall material,
+    the sphere's mass [kg]) of the sphere ``yade_wall_contact``/``lammps_wall_contact`` put on ``wall``."""
     if wall not in WALLS:
         raise ValueError(f"wall must be one of {WALLS}, got {wall!r}")
     comp = scene.powder.components[0]
-    R = comp.size_distribution.diameters[0] / 2
-    mat = scene.materials[comp.material]
-    E_eff = contact.effective_modulus(mat.youngs_modulus, mat.poisson_ratio, scene.wall_material.youngs_modulus,
-                                      scene.wall_material.poisson_ratio)
-    m = contact.sphere_mass(R, mat.density)
+    R, _, E_eff = _two_spheres_or_floor(scene, "wall")
+    m = contact.sphere_mass(R, scene.materials[comp.material].density)
     return comp, R, E_eff, m
 
 
