@@ -101,8 +101,10 @@ def main():
         rows.append({"engine": "lammps", "threads": 1, "ranks": 1, "n_particles": int(bed.n),
                      "seconds_per_particle_step": p["wall_time_s"] / p["particle_steps"], "status": bed.status})
     num = os.path.join(a.dir, "lammps_1e5", "numbers.json")
+    lammps = None
     if os.path.exists(num):
-        n = json.load(open(num))[0]
+        with open(num) as fh:
+            n = lammps = json.load(fh)[0]
         t = gnu_time(os.path.join(a.dir, "lammps_1e5_analyse.log"))
         out.append({"what": "analysis", "wall_s": t["wall_s"], "cpu_s": t["user_s"] + t["sys_s"],
                     "peak_rss_bytes": t["max_rss_bytes"],
@@ -117,8 +119,6 @@ def main():
                      "sim_time_s": r["sim_time_s"], "cpu_time": True})
     yade_row = None
     if a.yade_bed:
-        lammps_num = os.path.join(a.dir, "lammps_1e5", "numbers.json")
-        lammps = json.load(open(lammps_num))[0] if os.path.exists(lammps_num) else None
         yade_row, scaling = yade_bed_row(a.yade_bed, a.yade_time, lammps)
         scale_rows.update("benchmarks/scale_1e5.py --yade-bed (the whole YADE 1e5 bed, one thread, CPU)", [scaling])
     if rows:
