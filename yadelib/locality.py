@@ -75,3 +75,39 @@ def sweep_order(positions, axis: int = 2) -> np.ndarray:
     """The permutation (int array) that sorts ``positions`` (k, 3) [m] along ``axis`` (stable)."""
     p = np.asarray(positions, float).reshape(-1, 3)
     return np.argsort(p[:, axis], kind="stable")
+
+
+def sweep_tests(lower, upper, period: float = 0.0) -> int:
+    """The pair tests of YADE's InsertionSortCollider when it re-sorts from scratch and sweeps
+    along one axis (``InsertionSortCollider::findOverlaps``): from each body's lower bound up to
+    its own upper bound it calls ``handleBoundInversionPeri`` (or ``spatialOverlap``) once for
+    every other body's lower bound met on the way.  Definition: the sum over bodies i of the
+    number of j != i with lower_j in [lower_i, upper_i].
+
+    ``lower``, ``upper`` (n,) [m]: the bodies' bounds along the axis (upper >= lower);
+    ``period`` [m] > 0: a periodic axis, on which the bounds are wrapped into [0, period) first
+    (as the collider does) and a window reaching past the period goes on from 0.  Each window
+    must be shorter than the period (YADE asks the same of every body it wraps).
+
+    Pitfall: this is the count along one axis only; the cost of a re-sort is this count times
+    the cost of one test (a look-up in the interaction container and an overlap test), so
+    comparing the counts of two axes compares the two sweeps."""
+    lo = np.asarray(lower, float).ravel()
+    hi = np.asarray(upper, float).ravel()
+    if lo.shape != hi.shape or np.any(hi < lo):
+        raise ValueError("sweep_tests: lower and upper must have the same length and upper >= lower")
+    if len(lo) == 0:
+        return 0
+    width = hi - lo
+    if period > 0:
+        if np.any(width >= period):
+            raise ValueError(f"sweep_tests: a window is not shorter than the period {period!r}")
+        lo = np.mod(lo, period)
+    starts = np.sort(lo)
+    end = lo + width
+    count = np.searchsorted(starts, np.minimum(end, period) if period > 0 else end, side="right")
+    count -= np.searchsorted(starts, lo, side="left")
+    if period > 0:
+        past = end > period
+        count[past] += np.searchsorted(starts, end[past] - period, side="right")
+    return int(count.sum() - len(lo))  # each body meets its own lower bound
