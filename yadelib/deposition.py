@@ -66,6 +66,55 @@ class UnstableRun(RuntimeError):
 
 MIN_CHECK_STEPS = 10  # stopping.check_interval must span at least this many time steps
 
+# YADE 2023.02a's InsertionSortCollider (pkg/common/InsertionSortCollider.cpp,
+# InsertionSortCollider::action, line 267 at yade commit f0f116f4 of July 2022, the version read;
+# its messages match the strings of Debian's libpkg_common.so and tests/test_insertion_sweep.py
+# checks the threshold against the installed YADE) re-sorts its bound lists from scratch when the
+# bounds added since its last run are more than this fraction of those it holds:
+#     if (BBsize == 0 || ((2 * nBodies - BBsize) / double(BBsize)) > 0.2) doInitSort = true;
+# and then (findOverlaps) walks each body's bounds along its sort axis (engine.SORT_AXIS, z), testing
+# every body whose lower bound it meets.  In a bed much wider than tall that walk meets a whole
+# layer of the bed per body: minutes at 1e5 spheres.  Below the fraction, the new bounds are
+# insertion-sorted into the lists instead, each passing about half of the bounds on each lateral
+# axis with a pair test at every upper bound it passes; that costs more still (inserting in chunks
+# small enough to stay below it was measured slower, benchmarks/insertion_collider.py), so a
+# group is inserted at once and its re-sort sweeps along the axis that tests fewest pairs.
+YADE_RESORT_FRACTION = 0.2
+# The re-sort after a group sweeps along a lateral axis (x or y) only when the counted pair tests
+# along z (locality.sweep_tests) are at least this many times those along it: a sweep along z
+# and one along x test the same pairs in another order (so the contact forces are summed in
+# another order), and a lateral sweep needs the floor's interactions restored afterwards
+# (engine.step_sweeping_along); below a factor of 2 that is not worth a different run (the
+# reference scene's counts stay below it and its run is unchanged).
+LATERAL_SWEEP_GAIN = 2.0
+
+
+def yade_resorts(n_bodies_before: int, n_new: int) -> bool:
+    """Whether YADE's collider re-sorts from scratch at its next run after ``n_new`` bodies were
+    appended to ``n_bodies_before`` (every body slot, walls included): YADE_RESORT_FRACTION."""
+    before = 2 * n_bodies_before
+    return before == 0 or (2 * n_new) / before > YADE_RESORT_FRACTION
+
+def lateral_sweep_axis(scene, positions, radii, resorts: bool):
+    """(axis, tests): the lateral axis (0 or 1) along which YADE's collider should sweep its
+    re-sort, or None to leave it on z, and the counted pair tests along x, y, z
+    (:func:`locality.sweep_tests`, each sphere's bound taken as its radius plus the Verlet
+    distance; ``positions`` (n, 3) [m], ``radii`` (n,) [m] of every sphere).  A lateral axis only
+    in a periodic box without a recoater (whose bodies are then the floor and the spheres), when
+    the collider re-sorts (``resorts``, :func:`yade_resorts`) and the tests along z are at least
+    LATERAL_SWEEP_GAIN times those along the better lateral axis."""
+    box = scene.box
+    if box.kind != "periodic" or scene.recoater is not None or not resorts:
+        return None, None
+    half = np.asarray(radii, float) + contact.verlet_distance(scene)
+    p = np.asarray(positions, float)
+    tests = [locality.sweep_tests(p[:, 0] - half, p[:, 0] + half, box.length_x),
+             locality.sweep_tests(p[:, 1] - half, p[:, 1] + half, box.length_y),
+             locality.sweep_tests(p[:, 2] - half, p[:, 2] + half)]
+    axis = int(np.argmin(tests[:2]))
+    return (axis if tests[axis] * LATERAL_SWEEP_GAIN <= tests[2] else None), tests
+
+
 # What a run costs, for the estimate made before it starts (``estimate_run``):
 # memory: 8.0e3 B per sphere measured in YADE 2023.02a (Hertz-Mindlin, 12800 spheres of a
 # slightly overlapping lattice, 3 contacts each: the rise of the resident set after 3 steps),
@@ -325,6 +374,7 @@ class Deposition:
         self.message = ""
         self.ke_scale = contact.ke_star_scale(scene)
         self._last_checkpoint = time.time()
+        self._sweep_axis = None  # the lateral axis of the re-sort after the group just inserted (sweep_axis)
 
     # ------------------------------------------------------------------ pieces
     @property
@@ -394,6 +444,9 @@ class Deposition:
         ids = self.ys.add_spheres(positions, self.radii[chosen], [self.material_names[k] for k in chosen],
                                   velocity=speeds, particle_ids=[self.first_particle_id + k for k in chosen],
                                   layer=self.layer)
+        if existing_pos is not None:
+            self._sweep_axis = self.sweep_axis(np.vstack([pos, positions]), np.concatenate([radii, self.radii[chosen]]),
+                                               len(ids))
         for bid, p, v in zip(ids, positions, speeds):
             # the height from which a fall from rest at insertion.velocity gives the body its speed
             self.z0[bid] = float(p[2]) + (float(v) ** 2 - ins.velocity ** 2) / (2.0 * self.scene.gravity)
@@ -409,6 +462,20 @@ class Deposition:
                      "deferred to the next group")
         if ins.interval != "auto":
             self.next_insert_time += ins.interval
+
+    def sweep_axis(self, positions, radii, n_new):
+        """The lateral axis (0 or 1) along which YADE's collider should sweep when it re-sorts after
+        ``n_new`` spheres were appended (``positions`` (n, 3) [m], ``radii`` (n,) [m] of every sphere,
+        the new ones included), or None to leave it on z (:func:`lateral_sweep_axis`; never with
+        stages, whose tools may be wider than the cell, nor on several processes)."""
+        if self.distributed or self.stages:
+            return None
+        resorts = yade_resorts(len(self.engine.O.bodies) - n_new, n_new)
+        axis, tests = lateral_sweep_axis(self.scene, positions, radii, resorts)
+        if axis is not None:
+            self.log(f"[{self.scene.name}] collider re-sort after {n_new} new spheres: sweeping along "
+                     f"{'xy'[axis]} ({tests[axis]:.3g} pair tests) instead of z ({tests[2]:.3g})")
+        return axis
 
     def insertion_due(self) -> bool:
         if not self.queue:
@@ -580,7 +647,14 @@ class Deposition:
                 if self.queue and scene.insertion.interval != "auto":
                     steps = max(1, min(chunk, int(math.ceil((self.next_insert_time - O.time) / O.dt - 1e-9))))
                 it0, w0 = O.iter, time.time()
-                self.advance(steps)
+                if self._sweep_axis is not None:  # the step whose collider re-sorts after the group
+                    restored = self.engine.step_sweeping_along(self._sweep_axis, self.ys.wall_ids, self.ys.sphere_ids)
+                    self._sweep_axis = None
+                    if restored:
+                        self.log(f"[{scene.name}] {restored} floor interaction(s) the lateral sweep missed restored")
+                    steps -= 1
+                if steps > 0:
+                    self.advance(steps)
                 self.particle_steps += (O.iter - it0) * len(self.ys.sphere_ids)
                 ke = self.check_invariants()
                 n_now = len(self.ys.sphere_ids)

@@ -316,6 +316,46 @@ def retire_bodies(body_ids):
             O.interactions.erase(i.id1, i.id2)
 
 
+def collider():
+    """The scene's InsertionSortCollider (the engine labelled ``collider``)."""
+    return next(e for e in O.engines if e.label == "collider")
+
+
+def step_sweeping_along(axis: int, wall_ids, sphere_ids) -> int:
+    """One time step whose collider run sweeps along ``axis`` if it re-sorts from scratch
+    (``InsertionSortCollider.sortAxis``, set back to SORT_AXIS afterwards), then the walls'
+    interactions such a sweep may miss restored; returns how many were restored.
+
+    Along x or y, a body wider than the periodic cell (the floor, FLOOR_PERIODS periods each
+    way) has its two bounds wrapped to arbitrary places, so the sweep pairs it with nearly
+    nothing: a sphere whose bound already overlapped the floor's without an interaction (one
+    whose bound was refreshed into it at that very step) would never get one and would fall
+    through.  The pairs a correct sweep makes are known here: every wall with every sphere
+    whose bound overlaps the wall's along z (a floor spans x and y).  Each missing one is made
+    as the collider makes it, a virtual interaction (``utils.createInteraction(..,
+    virtualI=True)``; the collider gives a body wider than the cell the period 0, as here);
+    the interaction loop then makes it real on contact."""
+    c = collider()
+    c.sortAxis = int(axis)
+    try:
+        O.run(1, True)
+    finally:
+        c.sortAxis = SORT_AXIS
+    restored = 0
+    for w in wall_ids:
+        wb = O.bodies[int(w)].bound
+        if wb is None:
+            continue
+        zlo, zhi = wb.min[2], wb.max[2]
+        for s in sphere_ids:
+            sb = O.bodies[s].bound
+            if (sb is not None and sb.min[2] <= zhi and sb.max[2] >= zlo and O.bodies[s].mask & O.bodies[int(w)].mask
+                    and not O.interactions.has(int(w), s)):
+                utils.createInteraction(min(int(w), s), max(int(w), s), True)
+                restored += 1
+    return restored
+
+
 def yade_threads() -> int:
     """The OpenMP threads YADE runs with (``O.numThreads``)."""
     return int(O.numThreads)
