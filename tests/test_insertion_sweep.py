@@ -5,11 +5,13 @@ exceed deposition.YADE_RESORT_FRACTION of those it holds, and then sweeps along 
 (z); in a periodic box much wider than the occupied height the deposition has that one sweep
 go along x or y instead.  Checked here:
 
-* engine-free: locality.sweep_tests counts the pairs a sweep tests, as a brute force does;
+* engine-free: locality.sweep_tests counts the pairs a sweep tests, and insertion_sort_tests
+  those of an insertion sort, as brute forces do;
 * YADE's threshold is the one read in its source (numReinit, its count of re-sorts, goes up
   exactly when yade_resorts says so, on both sides of 20 %);
 * a group inserted in a wide box over a layer of spheres resting on the floor, re-sorted along
-  a lateral axis, has the same interactions (the floor's included) and the same spheres, bit for
+  a lateral axis (after a group YADE re-sorts after, and after one it would insertion-sort, for
+  which the re-sort is asked for), has the same interactions (the floor's included) and the same spheres, bit for
   bit (free fall, one contact each on the floor), as the same run swept along z, with every
   particle inserted once and the sort axis back on z;
 * the floor's interactions, which a lateral sweep misses (the floor is wider than the cell),
@@ -47,6 +49,14 @@ def test_sweep_tests_counts_the_lower_bounds_in_each_window_as_a_brute_force():
         locality.sweep_tests([0.0], [0.6], 0.5)  # a window as long as the period
 
 
+def test_insertion_sort_tests_counts_the_old_upper_bounds_above_each_new_lower_bound():
+    rng = np.random.default_rng(5)
+    up, lo = rng.random(200) * 2.0, rng.random(50) * 2.0
+    for period in (0.0, 1.0):
+        u, l = (np.mod(up, period), np.mod(lo, period)) if period else (up, lo)
+        assert locality.insertion_sort_tests(up, lo, period) == int(sum(np.sum(u > x) for x in l))
+
+
 def _wide_scene(**over):
     from yadelib.config import load_scene
 
@@ -57,12 +67,12 @@ def _wide_scene(**over):
     return load_scene(SMALL).with_overrides(values)
 
 
-def _floor_layer(ys, scene):
-    """15 x 15 spheres (r = 25 um) 190 um apart, 0.5 um above the floor: they land on it and
-    touch nothing else.  Returns their body ids."""
+def _floor_layer(ys, scene, gap=0.0):
+    """15 x 15 spheres (r = 25 um) 190 um apart, ``gap`` [m] above the floor (0: touching it): they
+    rest or land on it and touch nothing else.  Returns their body ids."""
     grid = np.stack(np.meshgrid(np.arange(15), np.arange(15), indexing="ij"), -1).reshape(-1, 2) * 190e-6 + 100e-6
     r = np.full(len(grid), 25e-6)
-    return ys.add_spheres(np.column_stack([grid, r + 0.5e-6]), r, [scene.material_names[0]] * len(r))
+    return ys.add_spheres(np.column_stack([grid, r + gap]), r, [scene.material_names[0]] * len(r))
 
 
 @pytest.mark.yade
@@ -89,22 +99,25 @@ def test_yade_re_sorts_exactly_above_the_fraction_read_in_its_source():
     assert [s[0] for s in seen] == [s[1] for s in seen] == [0, 0, 1, 0]
 
 
-def _deposit(tmp_path, lateral, monkeypatch):
-    """A group of 1500 inserted over a layer of spheres resting on the floor, 1.2 ms run."""
+def _deposit(tmp_path, lateral, group, monkeypatch):
+    """A group inserted over a layer of 225 spheres resting on the floor, 1.2 ms run; with a
+    group of 40 the collider has run once (a step) before the group comes."""
     from yadelib import deposition, engine
 
     calls = []
     real = engine.step_sweeping_along
 
-    def spy(axis, walls, spheres):
-        calls.append(axis)
-        return real(axis, walls, spheres)
+    def spy(axis, force, walls, spheres):
+        calls.append((axis, force))
+        return real(axis, force, walls, spheres)
 
     monkeypatch.setattr(engine, "step_sweeping_along", spy)
     monkeypatch.setattr(deposition, "LATERAL_SWEEP_GAIN", 2.0 if lateral else float("inf"))
-    scene = _wide_scene()
+    scene = _wide_scene(**{"insertion.group_size": group, "insertion.target_value": group})
     ys = engine.YadeScene(scene)
     layer = _floor_layer(ys, scene)
+    if group == 40:
+        engine.O.run(1, True)
     run = deposition.Deposition(scene, str(tmp_path), ys=ys, first_particle_id=10000, progress=False)
     bed = run.run()
     O = engine.O
@@ -115,15 +128,19 @@ def _deposit(tmp_path, lateral, monkeypatch):
 
 
 @pytest.mark.yade
-def test_a_lateral_re_sort_makes_the_same_interactions_and_the_same_bed(tmp_path, monkeypatch):
-    run, bed, calls, pairs, c, on_floor = _deposit(tmp_path / "x", True, monkeypatch)
+# 1500: the collider's first run, a re-sort (the floor's pairs missed sideways, restored);
+# 40 after a first step: 80 new bounds against 452, YADE would insertion-sort them
+@pytest.mark.parametrize("group", [1500, 40])
+def test_a_lateral_re_sort_makes_the_same_interactions_and_the_same_bed(tmp_path, monkeypatch, group):
+    run, bed, calls, pairs, c, on_floor = _deposit(tmp_path / "x", True, group, monkeypatch)
     reinit, sort_axis = c.numReinit, c.sortAxis
-    run_z, bed_z, calls_z, pairs_z, c_z, on_floor_z = _deposit(tmp_path / "z", False, monkeypatch)
-    assert len(calls) == 1 and calls[0] in (0, 1) and calls_z == []  # the group: swept sideways, once
+    run_z, bed_z, calls_z, pairs_z, c_z, on_floor_z = _deposit(tmp_path / "z", False, group, monkeypatch)
+    asked = group == 40  # below YADE's 20 %: the re-sort is asked for
+    assert calls == [(calls[0][0], asked)] and calls[0][0] in (0, 1) and calls_z == []  # swept sideways, once
     assert sort_axis == c_z.sortAxis == 2  # and the sort axis back on z
-    assert reinit == c_z.numReinit  # no re-sort more or less than YADE's own
+    assert reinit == c_z.numReinit + asked  # YADE's own re-sorts, and the one asked for
     new = bed.particle_ids[bed.particle_ids >= 10000]
-    assert run.n_inserted == 1500 and sorted(new.tolist()) == list(range(10000, 11500))  # each particle once
+    assert run.n_inserted == group and sorted(new.tolist()) == list(range(10000, 10000 + group))  # each once
     assert on_floor == on_floor_z == 225  # every sphere of the layer has its floor
     assert len(pairs) > 225 and pairs == pairs_z  # the same potential contacts ...
     # ... and the same bed bit for bit (free fall, and one contact each on the floor: no sum to reorder)
@@ -139,10 +156,10 @@ def test_the_floor_interactions_a_lateral_sweep_misses_are_restored():
     for restore in (False, True):
         scene = _wide_scene()
         ys = engine.YadeScene(scene)
-        ids = _floor_layer(ys, scene)
+        ids = _floor_layer(ys, scene, gap=0.5e-6)
         floor = list(ys.wall_ids)
         if restore:
-            restored = engine.step_sweeping_along(0, floor, ids)
+            restored = engine.step_sweeping_along(0, False, floor, ids)
         else:  # the same sweep along x, nothing restored
             c = engine.collider()
             c.sortAxis = 0

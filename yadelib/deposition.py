@@ -73,19 +73,20 @@ MIN_CHECK_STEPS = 10  # stopping.check_interval must span at least this many tim
 # bounds added since its last run are more than this fraction of those it holds:
 #     if (BBsize == 0 || ((2 * nBodies - BBsize) / double(BBsize)) > 0.2) doInitSort = true;
 # and then (findOverlaps) walks each body's bounds along its sort axis (engine.SORT_AXIS, z), testing
-# every body whose lower bound it meets.  In a bed much wider than tall that walk meets a whole
-# layer of the bed per body: minutes at 1e5 spheres.  Below the fraction, the new bounds are
-# insertion-sorted into the lists instead, each passing about half of the bounds on each lateral
-# axis with a pair test at every upper bound it passes; that costs more still (inserting in chunks
-# small enough to stay below it was measured slower, benchmarks/insertion_collider.py), so a
-# group is inserted at once and its re-sort sweeps along the axis that tests fewest pairs.
+# every body whose lower bound it meets: in a bed much wider than tall a whole layer of the bed
+# per body, minutes at 1e5 spheres.  Below the fraction the new bounds are insertion-sorted into
+# the lists instead, each new lower bound passing about half of the old bounds on each lateral
+# axis with a pair test at every upper bound it passes: slower still for a large group.  So
+# inserting a group in chunks small enough to stay below the fraction does not help (measured,
+# benchmarks/insertion_collider.py); the group is inserted at once and the collider run after it
+# re-sorts along the lateral axis that tests fewest pairs (lateral_sweep_axis).
 YADE_RESORT_FRACTION = 0.2
-# The re-sort after a group sweeps along a lateral axis (x or y) only when the counted pair tests
-# along z (locality.sweep_tests) are at least this many times those along it: a sweep along z
-# and one along x test the same pairs in another order (so the contact forces are summed in
-# another order), and a lateral sweep needs the floor's interactions restored afterwards
-# (engine.step_sweeping_along); below a factor of 2 that is not worth a different run (the
-# reference scene's counts stay below it and its run is unchanged).
+# That lateral re-sort is taken only when what YADE would do (the sweep along z, or the insertion
+# sort) tests at least this many times the pairs (locality.sweep_tests, insertion_sort_tests): the
+# same pairs are found in another order (so the contact forces are summed in another order), the
+# floor's interactions must be restored after a lateral sweep (engine.step_sweeping_along), and
+# below a factor of 2 the saving is not worth a different run; the reference scene's counts stay
+# below it at every insertion, so its run is unchanged.
 LATERAL_SWEEP_GAIN = 2.0
 
 
@@ -95,24 +96,34 @@ def yade_resorts(n_bodies_before: int, n_new: int) -> bool:
     before = 2 * n_bodies_before
     return before == 0 or (2 * n_new) / before > YADE_RESORT_FRACTION
 
-def lateral_sweep_axis(scene, positions, radii, resorts: bool):
-    """(axis, tests): the lateral axis (0 or 1) along which YADE's collider should sweep its
-    re-sort, or None to leave it on z, and the counted pair tests along x, y, z
-    (:func:`locality.sweep_tests`, each sphere's bound taken as its radius plus the Verlet
-    distance; ``positions`` (n, 3) [m], ``radii`` (n,) [m] of every sphere).  A lateral axis only
-    in a periodic box without a recoater (whose bodies are then the floor and the spheres), when
-    the collider re-sorts (``resorts``, :func:`yade_resorts`) and the tests along z are at least
-    LATERAL_SWEEP_GAIN times those along the better lateral axis."""
+def lateral_sweep_axis(scene, positions, radii, n_new: int, n_bodies_before: int):
+    """(axis, force, tests) for the collider run after ``n_new`` spheres were appended to
+    ``n_bodies_before`` bodies (``positions`` (n, 3) [m], ``radii`` (n,) [m] of every sphere, the
+    new ones last): ``axis`` the lateral axis (0 or 1) along which it should re-sort from scratch,
+    or None to leave the collider as it is; ``force`` whether that re-sort must be asked for
+    (``InsertionSortCollider.doSort``: YADE would insertion-sort the new bounds instead,
+    :func:`yade_resorts`); ``tests`` the counted pair tests: those of a sweep along x, y, z
+    (:func:`locality.sweep_tests`) and, last, those of the insertion sort
+    (:func:`locality.insertion_sort_tests` over the three axes), each sphere's bound taken as its
+    radius plus the Verlet distance.  A lateral axis only in a periodic box without a recoater
+    (whose bodies are then the floor and the spheres), and only when what YADE would do (the
+    sweep along z if it re-sorts, else the insertion sort) tests at least LATERAL_SWEEP_GAIN
+    times as many pairs as the sweep along the better lateral axis."""
     box = scene.box
-    if box.kind != "periodic" or scene.recoater is not None or not resorts:
-        return None, None
+    if box.kind != "periodic" or scene.recoater is not None or n_new <= 0:
+        return None, False, None
     half = np.asarray(radii, float) + contact.verlet_distance(scene)
     p = np.asarray(positions, float)
-    tests = [locality.sweep_tests(p[:, 0] - half, p[:, 0] + half, box.length_x),
-             locality.sweep_tests(p[:, 1] - half, p[:, 1] + half, box.length_y),
-             locality.sweep_tests(p[:, 2] - half, p[:, 2] + half)]
+    lengths = (box.length_x, box.length_y, 0.0)
+    tests = [locality.sweep_tests(p[:, a] - half, p[:, a] + half, lengths[a]) for a in range(3)]
+    old, new = slice(0, len(p) - n_new), slice(len(p) - n_new, len(p))
+    tests.append(sum(locality.insertion_sort_tests(p[old, a] + half[old], p[new, a] - half[new], lengths[a])
+                     for a in range(3)))
+    resorts = yade_resorts(n_bodies_before, n_new)
     axis = int(np.argmin(tests[:2]))
-    return (axis if tests[axis] * LATERAL_SWEEP_GAIN <= tests[2] else None), tests
+    if tests[axis] * LATERAL_SWEEP_GAIN > (tests[2] if resorts else tests[3]):
+        return None, False, tests
+    return axis, not resorts, tests
 
 
 # What a run costs, for the estimate made before it starts (``estimate_run``):
@@ -374,7 +385,7 @@ class Deposition:
         self.message = ""
         self.ke_scale = contact.ke_star_scale(scene)
         self._last_checkpoint = time.time()
-        self._sweep_axis = None  # the lateral axis of the re-sort after the group just inserted (sweep_axis)
+        self._sweep_axis = None  # (axis, force) of the re-sort after the group just inserted (sweep_axis)
 
     # ------------------------------------------------------------------ pieces
     @property
@@ -464,18 +475,21 @@ class Deposition:
             self.next_insert_time += ins.interval
 
     def sweep_axis(self, positions, radii, n_new):
-        """The lateral axis (0 or 1) along which YADE's collider should sweep when it re-sorts after
-        ``n_new`` spheres were appended (``positions`` (n, 3) [m], ``radii`` (n,) [m] of every sphere,
-        the new ones included), or None to leave it on z (:func:`lateral_sweep_axis`; never with
-        stages, whose tools may be wider than the cell, nor on several processes)."""
+        """(axis, force) of the collider run after ``n_new`` spheres were appended (``positions``
+        (n, 3) [m], ``radii`` (n,) [m] of every sphere, the new ones last), or None to leave it
+        as it is (:func:`lateral_sweep_axis`; never with stages, whose tools may be wider than
+        the cell, nor on several processes)."""
         if self.distributed or self.stages:
             return None
-        resorts = yade_resorts(len(self.engine.O.bodies) - n_new, n_new)
-        axis, tests = lateral_sweep_axis(self.scene, positions, radii, resorts)
-        if axis is not None:
-            self.log(f"[{self.scene.name}] collider re-sort after {n_new} new spheres: sweeping along "
-                     f"{'xy'[axis]} ({tests[axis]:.3g} pair tests) instead of z ({tests[2]:.3g})")
-        return axis
+        axis, force, tests = lateral_sweep_axis(self.scene, positions, radii, n_new,
+                                                len(self.engine.O.bodies) - n_new)
+        if axis is None:
+            return None
+        what = "re-sort asked for" if force else "re-sort"
+        self.log(f"[{self.scene.name}] collider {what} after {n_new} new spheres, swept along "
+                 f"{'xy'[axis]}: {tests[axis]:.3g} pair tests instead of "
+                 f"{tests[3] if force else tests[2]:.3g} ({'insertion sort' if force else 'sweep along z'})")
+        return axis, force
 
     def insertion_due(self) -> bool:
         if not self.queue:
@@ -648,7 +662,7 @@ class Deposition:
                     steps = max(1, min(chunk, int(math.ceil((self.next_insert_time - O.time) / O.dt - 1e-9))))
                 it0, w0 = O.iter, time.time()
                 if self._sweep_axis is not None:  # the step whose collider re-sorts after the group
-                    restored = self.engine.step_sweeping_along(self._sweep_axis, self.ys.wall_ids, self.ys.sphere_ids)
+                    restored = self.engine.step_sweeping_along(*self._sweep_axis, self.ys.wall_ids, self.ys.sphere_ids)
                     self._sweep_axis = None
                     if restored:
                         self.log(f"[{scene.name}] {restored} floor interaction(s) the lateral sweep missed restored")

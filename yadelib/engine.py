@@ -321,10 +321,11 @@ def collider():
     return next(e for e in O.engines if e.label == "collider")
 
 
-def step_sweeping_along(axis: int, wall_ids, sphere_ids) -> int:
+def step_sweeping_along(axis: int, force: bool, wall_ids, sphere_ids) -> int:
     """One time step whose collider run sweeps along ``axis`` if it re-sorts from scratch
-    (``InsertionSortCollider.sortAxis``, set back to SORT_AXIS afterwards), then the walls'
-    interactions such a sweep may miss restored; returns how many were restored.
+    (``InsertionSortCollider.sortAxis``, set back to SORT_AXIS afterwards; ``force``: the re-sort
+    asked for, ``InsertionSortCollider.doSort``), then the walls' interactions such a sweep may
+    miss restored; returns how many were restored.
 
     Along x or y, a body wider than the periodic cell (the floor, FLOOR_PERIODS periods each
     way) has its two bounds wrapped to arbitrary places, so the sweep pairs it with nearly
@@ -337,6 +338,8 @@ def step_sweeping_along(axis: int, wall_ids, sphere_ids) -> int:
     the interaction loop then makes it real on contact."""
     c = collider()
     c.sortAxis = int(axis)
+    if force:
+        c.doSort = True
     try:
         O.run(1, True)
     finally:

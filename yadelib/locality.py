@@ -111,3 +111,21 @@ def sweep_tests(lower, upper, period: float = 0.0) -> int:
         past = end > period
         count[past] += np.searchsorted(starts, end[past] - period, side="right")
     return int(count.sum() - len(lo))  # each body meets its own lower bound
+
+
+def insertion_sort_tests(old_upper, new_lower, period: float = 0.0) -> int:
+    """The pair tests of YADE's InsertionSortCollider when bodies appended since its last run are
+    insertion-sorted into its lists (fewer new bounds than its re-sort threshold): each new lower
+    bound, appended after every old bound, travels down past every old bound above it and calls
+    ``handleBoundInversionPeri`` at each old upper bound it passes.  Definition: the sum over new
+    bodies k of the number of old bodies j with old_upper_j > new_lower_k, along one axis
+    (``period`` > 0: both wrapped into [0, period) first, as the collider keeps them).
+
+    An estimate from below: it leaves out the tests among the new bodies themselves and those of
+    the wrap of a periodic list."""
+    up = np.asarray(old_upper, float).ravel()
+    lo = np.asarray(new_lower, float).ravel()
+    if period > 0:
+        up, lo = np.mod(up, period), np.mod(lo, period)
+    up = np.sort(up)
+    return int(np.sum(len(up) - np.searchsorted(up, lo, side="right")))
