@@ -100,6 +100,37 @@ def test_a_counter_rotating_lammps_roller_spreads_a_layer_and_conserves_the_part
     assert acc["particles_on_plate"] > 0 and acc["particles_past_edge"] > 0
 
 
+@pytest.mark.parametrize("recoater", ["spread_small.toml", "spread_small_roller.toml"])
+def test_the_tool_keeps_its_contacts_through_the_release(recoater):
+    """LAMMPS drops a fix's contact history when the fix is deleted.  The tool's fix wall/gran/region
+    is made once, before the supply settles, on a region moved (a roller also turned) by variables
+    that are 0 until the release and are redefined then: the spheres leaning on the tool keep their
+    tangential and rolling springs into the traverse, as YADE's tool keeps its interactions (it was
+    unfixed and made anew at the release)."""
+    from yadelib.lammps_spread import spread_script, spread_setup
+
+    roller = {"insertion.x_min": 210e-6, "insertion.x_max": 500e-6, "recoater.x_start": 105e-6, "recoater.x_end": 650e-6}
+    setup = spread_setup(load_scene(os.path.join(ROOT, "experiments", "scenes", recoater)).with_overrides(
+        {**TINY, **(roller if "roller" in recoater else {})}))
+    lines = spread_script(setup).splitlines()
+    tool_fixes = [k for k, L in enumerate(lines) if L.startswith("fix ") and L.endswith("region tool")]
+    regions = [k for k, L in enumerate(lines) if L.startswith("region          tool ")]
+    settle = lines.index("label           settle_loop")
+    release = next(k for k, L in enumerate(lines) if L.startswith('print           "YADELIB_SUPPLY '))
+    traverse = next(k for k, L in enumerate(lines) if L.startswith("run ") and k > release)
+    assert len(tool_fixes) == len(setup.tool_coeffs) and max(tool_fixes) < settle  # made once, before the supply settles
+    assert len(regions) == 1 and regions[0] < settle and "move v_tool_dx NULL NULL" in lines[regions[0]]
+    assert not [L for L in lines if L.startswith("unfix") and L.split()[1].startswith("tool")]
+    assert "region          tool delete" not in lines
+    travel = [k for k, L in enumerate(lines) if L.startswith("variable        tool_dx equal ")]
+    assert len(travel) == 2 and lines[travel[0]].split()[3] == "0" and travel[0] < regions[0]
+    assert release < travel[1] < traverse  # the travel starts at the release
+    if setup.scene.recoater.kind == "roller":
+        assert "rotate v_tool_theta" in lines[regions[0]]
+        turn = [k for k, L in enumerate(lines) if L.startswith("variable        tool_theta equal ")]
+        assert len(turn) == 2 and lines[turn[0]].split()[3] == "0" and release < turn[1] < traverse
+
+
 @pytest.mark.parametrize("override, field", [
     ({"plate.kind": "rough", "recoater.gap": 130e-6}, "plate.kind"),
     ({"recoater.edge_radius": 20e-6}, "recoater.edge_radius"),

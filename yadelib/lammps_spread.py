@@ -12,7 +12,10 @@ its contact law arguments from ``yadelib.laws``, its safe names and ``%.17g`` nu
    the column's two walls (``yadelib.spreading.column_walls``) in place; the settled supply is
    dumped (``supply.dump``) and the column's walls removed;
 2. **traverse**: the tool moves along +x at ``recoater.speed`` from x_start to x_end (a whole
-   number of steps, round(distance / (speed dt))), then stands;
+   number of steps, round(distance / (speed dt))), then stands.  Its region and its fix are the
+   supply phase's, moved by variables that were 0 until now: LAMMPS drops a fix's contact history
+   when the fix is deleted, so remaking the tool at the release (as this did until 22 Dec) reset the
+   tangential and rolling springs of the spheres leaning on it, which YADE's tool keeps;
 3. **settle**: the spread layer settles by the same rule, up to ``stopping.max_time`` of the
    whole run; then ``bed.dump``.
 
@@ -96,18 +99,20 @@ def traverse_steps(setup: lammps.LammpsSetup) -> int:
     return max(1, int(round((tool.x_end - tool.x_start) / (tool.speed * setup.dt))))
 
 
-def _tool_region(scene: Scene, moving: bool, n_traverse: int, dt: float) -> str:
+def _tool_region(scene: Scene) -> str:
+    """The tool's region at x_start, moved by ``v_tool_dx`` (and a roller turned by ``v_tool_theta``),
+    which stay 0 until the traverse (``pass_lines``)."""
     tool, Ly = scene.recoater, scene.box.length_y
     bottom = spreading.tool_bottom(scene)
     y = f"{_g(-Ly)} {_g(2 * Ly)}"
-    motion = " move v_tool_dx NULL NULL" if moving else ""
+    motion = " move v_tool_dx NULL NULL"
     if tool.kind == "blade":
         x0, x1 = tool.x_start - tool.thickness / 2, tool.x_start + tool.thickness / 2
         return (f"region          {TOOL} block {_g(x0)} {_g(x1)} {y} {_g(bottom)} {_g(spreading.tool_top(scene))} "
                 f"side out units box{motion}")
     zc = bottom + tool.radius
     rotate = (f" rotate v_tool_theta {_g(tool.x_start)} {_g(Ly / 2)} {_g(zc)} 0 -1 0"
-              if moving and tool.angular_speed > 0 else "")
+              if tool.angular_speed > 0 else "")
     return (f"region          {TOOL} cylinder y {_g(tool.x_start)} {_g(zc)} {_g(tool.radius)} {y} "
             f"side out units box{motion}{rotate}")
 
@@ -131,8 +136,12 @@ def tool_lines(setup: lammps.LammpsSetup) -> list:
          "variable        far equal 0    # the collectors' counts, once they run",
          "variable        back equal 0",
          f"# ---- spreading: the {s.recoater.kind} at rest at x_start = {_g(s.recoater.x_start)} m while the supply settles "
-         "(yadelib/lammps_spread.py)",
-         _tool_region(s, False, 0, setup.dt)] + _wall_fixes(setup, "tool", TOOL)
+         "(yadelib/lammps_spread.py); its region and fix stay through the traverse, so its contacts keep their "
+         "history, as YADE's tool keeps its interactions",
+         "variable        tool_dx equal 0    # the tool's travel [m], 0 until the traverse"]
+    if s.recoater.kind == "roller" and s.recoater.angular_speed > 0:
+        L.append("variable        tool_theta equal 0    # the roller's turn [rad], 0 until the traverse")
+    L += [_tool_region(s)] + _wall_fixes(setup, "tool", TOOL)
     if s.supply.kind == "column":
         (a, b), height = spreading.column_walls(s)
         for k, (x0, x1) in enumerate((a, b)):
@@ -183,14 +192,13 @@ def pass_lines(setup: lammps.LammpsSetup) -> list:
         L += _unfix(setup, "column1_") + _unfix(setup, "column2_") + ["region          column1 delete",
                                                                        "region          column2 delete"]
     L += [f"# ---- traverse: {_g(n_trav)} steps at {_g(tool.speed)} m/s from x_start to x_end"]
-    L += _unfix(setup, "tool") + [f"region          {TOOL} delete",
-                                  f"variable        tool_s0 equal $(step)",
-                                  f"variable        tool_n equal (step-v_tool_s0)*(step-v_tool_s0<{_g(n_trav)})"
-                                  f"+{_g(n_trav)}*(step-v_tool_s0>={_g(n_trav)})    # steps moved, at most the traverse's",
-                                  f"variable        tool_dx equal v_tool_n*{_g(tool.speed * setup.dt)}"]
+    # the tool's region and fix stay (tool_lines): redefining its travel starts it
+    L += [f"variable        tool_s0 equal $(step)",
+          f"variable        tool_n equal (step-v_tool_s0)*(step-v_tool_s0<{_g(n_trav)})"
+          f"+{_g(n_trav)}*(step-v_tool_s0>={_g(n_trav)})    # steps moved, at most the traverse's",
+          f"variable        tool_dx equal v_tool_n*{_g(tool.speed * setup.dt)}"]
     if tool.kind == "roller" and tool.angular_speed > 0:
         L.append(f"variable        tool_theta equal v_tool_n*{_g(tool.angular_speed * setup.dt)}")
-    L += [_tool_region(s, True, n_trav, setup.dt)] + _wall_fixes(setup, "tool", TOOL)
     every = max(1, n_trav // TRAVERSE_FRAMES)
     L += [f"dump            traverse all custom {_g(every)} {TRAVERSE_DUMPS} id type x y z radius vx vy vz "
           "omegax omegay omegaz    # frames of the pass (largest overlaps)",
