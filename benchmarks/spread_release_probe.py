@@ -11,8 +11,17 @@ recording (issue 15, the KE* < 1e-4 release that separates YADE and LAMMPS):
     OMP_NUM_THREADS=1 nice -n 10 /usr/bin/python3 benchmarks/spread_release_probe.py --seed 1 \
         --ke-supply 1e-4 --ke-layer 1e-4 --out results/release_probe/yade_s1_4
 
-Writes OUT/probe.npz (``contacts_*`` at the release; ``frame_*`` after it) and OUT/split.json
+Writes OUT/probe.npz (``contacts`` at the release; ``frame_*`` after it) and OUT/split.json
 (as spread_ke_split's, so that ``spread_ke_split.py --summarise`` reads it).
+
+    /usr/bin/python3 benchmarks/spread_release_probe.py --contacts DIR [DIR ...]
+    /usr/bin/python3 benchmarks/spread_release_probe.py --kinematics DIR [DIR ...]
+
+print, as markdown tables, the contacts' loads at the release of probe runs, and the pass after
+the release of probe runs (YADE) or spread_ke_split runs (LAMMPS, from their traverse dumps):
+at times [ms] after the release, the mass-weighted mean z and x of the spheres [um], how many
+are ahead of the column's front wall (x > insertion.x_max), the 99th percentile of x [um], the
+rms speed [mm/s].
 """
 from __future__ import annotations
 
@@ -79,14 +88,81 @@ class Recorder:
         return None
 
 
+TIMES_MS = (0.7, 1.4, 2.9, 5.0, 7.2, 10.1, 14.4, 20.2, 27.0)
+
+
+def pass_metrics(pos, radii, vel, x_front):
+    m = np.asarray(radii) ** 3
+    x, z = pos[:, 0], pos[:, 2]
+    return (1e6 * np.sum(m * z) / m.sum(), 1e6 * np.sum(m * x) / m.sum(), int(np.sum(x > x_front)),
+            1e6 * np.percentile(x, 99), 1e3 * np.sqrt(np.mean(np.sum(vel ** 2, 1))))
+
+
+def run_frames(folder, scene):
+    """[(ms after the release, pass_metrics)] of a probe run (probe.npz) or a LAMMPS run (its traverse dumps)."""
+    import glob
+    import re
+
+    x_front = scene.insertion.x_max
+    t0 = json.load(open(os.path.join(folder, "split.json")))["release_time_s"]
+    probe = os.path.join(folder, "probe.npz")
+    if os.path.exists(probe):
+        p = np.load(probe)
+        return [(1e3 * (t - t0), pass_metrics(p[f"frame_pos_{j}"], p[f"frame_radii_{j}"], p[f"frame_vel_{j}"], x_front))
+                for j, t in enumerate(p["frame_t"])]
+    from yadelib import lammps, lammps_spread
+
+    dt = lammps_spread.spread_setup(scene).dt
+    out = []
+    for path in glob.glob(os.path.join(folder, "traverse.*.dump")):
+        c = lammps.read_dump(path)
+        step = int(re.search(r"traverse\.(\d+)\.dump$", path).group(1))
+        out.append((1e3 * (step * dt - t0), pass_metrics(np.column_stack([c["x"], c["y"], c["z"]]), c["radius"],
+                                                        np.column_stack([c["vx"], c["vy"], c["vz"]]), x_front)))
+    return sorted(out)
+
+
+def print_kinematics(folders, scene):
+    print("| run | t after release [ms] | mean z [um] | mean x [um] | ahead of the column | x 99 % [um] | v rms [mm/s] |\n"
+          "|---|---|---|---|---|---|---|")
+    for d in folders:
+        frames = run_frames(d, scene)
+        for t in TIMES_MS:
+            ft, (zc, xc, ahead, x99, v) = min(frames, key=lambda f: abs(f[0] - t))
+            print(f"| {os.path.basename(d.rstrip('/'))} | {ft:.1f} | {zc:.1f} | {xc:.1f} | {ahead} | {x99:.1f} | {v:.1f} |")
+
+
+def print_contacts(folders):
+    print("| run | contacts with | n | sum F_n [N] | friction mobilised, mean | share sliding (> 0.99) | "
+          "rolling mobilised, mean | share at the rolling cap (> 0.99) |\n|---|---|---|---|---|---|---|---|")
+    for d in folders:
+        c = np.load(os.path.join(d, "probe.npz"))["contacts"]
+        for k, name in enumerate(KINDS):
+            s = c[c[:, 0] == k]
+            if len(s):
+                print(f"| {os.path.basename(d.rstrip('/'))} | {name} | {len(s)} | {s[:, 1].sum():.3g} | {s[:, 2].mean():.3f} | "
+                      f"{(s[:, 2] > 0.99).mean():.3f} | {s[:, 3].mean():.3f} | {(s[:, 3] > 0.99).mean():.3f} |")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--scene", default=os.path.join(HERE, "experiments/scenes/spread_small.toml"))
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--ke-supply", type=float, required=True)
-    ap.add_argument("--ke-layer", type=float, required=True)
-    ap.add_argument("--out", required=True)
+    ap.add_argument("--ke-supply", type=float)
+    ap.add_argument("--ke-layer", type=float)
+    ap.add_argument("--out")
+    ap.add_argument("--contacts", nargs="+", metavar="DIR")
+    ap.add_argument("--kinematics", nargs="+", metavar="DIR")
     a = ap.parse_args(argv)
+    if a.contacts or a.kinematics:
+        from yadelib.config import load_scene
+
+        print_contacts(a.contacts) if a.contacts else print_kinematics(a.kinematics, load_scene(a.scene))
+        return 0
+    for name in ("ke_supply", "ke_layer", "out"):
+        if getattr(a, name) is None:
+            print(f"--{name.replace('_', '-')} is needed", file=sys.stderr)
+            return 2
     from benchmarks.spread_ke_split import layer_record, supply_record
     from yadelib import threads
     from yadelib.config import load_scene
