@@ -1,6 +1,7 @@
 """What a spreading pass's supply carries into the traverse, in YADE: one pass of one seed with the
-supply released at --ke-supply (the layer settled at --ke-layer, as benchmarks/spread_ke_split.py),
-recording (issue 15, the KE* < 1e-4 release that separates YADE and LAMMPS):
+supply released at --ke-supply (the layer settled at --ke-layer, as benchmarks/spread_ke_split.py)
+and, with --reset-tool-contacts, the tool's interactions erased at the release, recording (issue 15:
+the KE* < 1e-4 release that seemed to separate YADE and LAMMPS):
 
 * at the release, every real interaction's load: kind (sphere-sphere, floor, tool, column wall),
   |F_n| [N], the friction mobilised |F_s| / (mu |F_n|), the rolling moment mobilised
@@ -151,6 +152,9 @@ def main(argv=None):
     ap.add_argument("--ke-supply", type=float)
     ap.add_argument("--ke-layer", type=float)
     ap.add_argument("--out")
+    ap.add_argument("--reset-tool-contacts", action="store_true",
+                    help="erase the tool's interactions at the release (the collider makes them anew, without their "
+                         "history next step): what LAMMPS' pass did until its tool's fix was kept through the release")
     ap.add_argument("--contacts", nargs="+", metavar="DIR")
     ap.add_argument("--kinematics", nargs="+", metavar="DIR")
     a = ap.parse_args(argv)
@@ -185,6 +189,12 @@ def main(argv=None):
 
     def _start(r):
         loads["at"] = contact_loads(r, pass_)
+        if a.reset_tool_contacts:
+            from yadelib import engine
+
+            for b in pass_.tool_ids:
+                for i in list(engine.O.bodies[b].intrs()):
+                    engine.O.interactions.erase(i.id1, i.id2)
         start(r)
 
     pass_._start = _start
@@ -193,6 +203,7 @@ def main(argv=None):
     times, ke = np.asarray(run.history["time"]), np.asarray(run.history["ke_star"])
     k = int(np.argmin(np.abs(times - t_rel)))
     out = {"engine": "yade", "seed": a.seed, "ke_supply": a.ke_supply, "ke_layer": a.ke_layer,
+           "reset_tool_contacts": a.reset_tool_contacts,
            "release_time_s": t_rel, "release_ke_star": float(ke[k]), "final_ke_star": float(ke[-1]),
            "end_time_s": float(times[-1]), "status": bed.status, "box_length_y_m": base.box.length_y}
     out.update(supply_record(Bed.load(os.path.join(a.out, "supply.npz")), s_lay))
