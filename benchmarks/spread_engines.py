@@ -43,7 +43,7 @@ TOOL_DIFFERENCES = """\
   exists only in YADE (a quarter cylinder of facets); LAMMPS refuses it (its block has sharp edges).
 * The tool at the release: YADE's facets stand, then move, keeping their interactions; LAMMPS' region
   and fix are made once, before the supply settles, and moved by variables that are 0 until the
-  release, so the spheres leaning on the tool keep their contact history too (until 99dfd93 LAMMPS
+  release, so the spheres leaning on the tool keep their contact history too (until baab541 LAMMPS
   made the fix anew at the release and they lost it: `release_threshold.md`).
 * Roller: YADE's is a polygon of facets (chords within (d_min/2)^2 / 8R of the circle) turned by
   `RotationEngine` about its moving axis; LAMMPS' is an exact `region cylinder y` with
