@@ -56,7 +56,10 @@ def layer_record(bed, scene, on_plate) -> dict:
             "on_plate": int(on_plate)}
 
 
-def run_yade(scene_supply, scene_layer, out):
+def run_yade(scene_supply, scene_layer, out, prepare=None):
+    """One YADE pass releasing the supply at ``scene_supply``'s KE* and settling the layer at
+    ``scene_layer``'s; ``prepare(run, pass_)``, if given, is called before the run starts (the
+    release probe adds its recorder there).  Returns the split record."""
     from yadelib import threads
 
     threads.set_before_import(scene_layer)
@@ -64,6 +67,8 @@ def run_yade(scene_supply, scene_layer, out):
 
     run, pass_ = spreading_run(scene_layer, out, vtk=False, progress=False)
     pass_.scene = scene_supply  # the pass releases the supply by its own scene's stopping
+    if prepare is not None:
+        prepare(run, pass_)
     bed = run.run()
     from yadelib.bed import Bed
 

@@ -167,8 +167,7 @@ def main(argv=None):
         if getattr(a, name) is None:
             print(f"--{name.replace('_', '-')} is needed", file=sys.stderr)
             return 2
-    from benchmarks.spread_ke_split import layer_record, supply_record
-    from yadelib import threads
+    from benchmarks.spread_ke_split import run_yade
     from yadelib.config import load_scene
     from yadelib.fileio import atomic_write
 
@@ -176,38 +175,30 @@ def main(argv=None):
     s_sup = base.with_overrides({"fidelity.ke_threshold": a.ke_supply})
     s_lay = base.with_overrides({"fidelity.ke_threshold": a.ke_layer})
     os.makedirs(a.out, exist_ok=True)
-    threads.set_before_import(s_lay)
-    from yadelib.bed import Bed
-    from yadelib.recoater import spreading_run
+    recorders, loads = [], {}
 
-    run, pass_ = spreading_run(s_lay, a.out, vtk=False, progress=False)
-    pass_.scene = s_sup
-    rec = Recorder(pass_)
-    run.stages.append(rec)
-    loads = {}
-    start = pass_._start
+    def prepare(run, pass_):
+        rec = Recorder(pass_)
+        recorders.append(rec)
+        run.stages.append(rec)
+        start = pass_._start
 
-    def _start(r):
-        loads["at"] = contact_loads(r, pass_)
-        if a.reset_tool_contacts:
-            from yadelib import engine
+        def _start(r):
+            loads["at"] = contact_loads(r, pass_)
+            if a.reset_tool_contacts:
+                from yadelib import engine
 
-            for b in pass_.tool_ids:
-                for i in list(engine.O.bodies[b].intrs()):
-                    engine.O.interactions.erase(i.id1, i.id2)
-        start(r)
+                for b in pass_.tool_ids:
+                    for i in list(engine.O.bodies[b].intrs()):
+                        engine.O.interactions.erase(i.id1, i.id2)
+            start(r)
 
-    pass_._start = _start
-    bed = run.run()
-    t_rel = pass_.traverse_times[0] - run.t0
-    times, ke = np.asarray(run.history["time"]), np.asarray(run.history["ke_star"])
-    k = int(np.argmin(np.abs(times - t_rel)))
+        pass_._start = _start
+
     out = {"engine": "yade", "seed": a.seed, "ke_supply": a.ke_supply, "ke_layer": a.ke_layer,
-           "reset_tool_contacts": a.reset_tool_contacts,
-           "release_time_s": t_rel, "release_ke_star": float(ke[k]), "final_ke_star": float(ke[-1]),
-           "end_time_s": float(times[-1]), "status": bed.status, "box_length_y_m": base.box.length_y}
-    out.update(supply_record(Bed.load(os.path.join(a.out, "supply.npz")), s_lay))
-    out.update(layer_record(bed, s_lay, pass_.accounting(run)["particles_on_plate"]))
+           "reset_tool_contacts": a.reset_tool_contacts, "box_length_y_m": base.box.length_y}
+    out.update(run_yade(s_sup, s_lay, a.out, prepare))
+    rec = recorders[0]
     fr = rec.frames
     np.savez_compressed(os.path.join(a.out, "probe.npz"), contacts=loads.get("at", np.zeros((0, 5))),
                         frame_t=np.array([f[0] for f in fr]), frame_tool_x=np.array([f[1] for f in fr]),
