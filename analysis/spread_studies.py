@@ -66,7 +66,14 @@ def layer_numbers(bed, *, plate_height, gap, x_range) -> dict:
     :func:`pass_numbers` and ``max_particle_speed`` [m/s], the largest translational speed of the
     bed's spheres, and ``max_vertical_spin`` [rad/s], the largest |omega_z|: a layer kept "not
     settled" by spheres spinning in place about the vertical (no twisting resistance in the law) has
-    the first ~0 and the second large."""
+    the first ~0 and the second large.
+
+    Raises ValueError for a bed whose tool never moved (the pass's record ends in phase "supply":
+    the supply never reached its release KE*, and the run ran out of time): it is the supply as it
+    lay, not a spread layer, and a study must not average it in (the row is reported as failed)."""
+    if recoater_record(bed).get("phase") == "supply":
+        raise ValueError("the tool never moved: the supply never settled to its release KE* before the run "
+                         "ended (phase 'supply'), so the bed is not a spread layer")
     numbers = dict(layer_metrics(bed, plate_height=plate_height, gap=gap, x_range=x_range))
     numbers.update(pass_numbers(bed))
     v = np.asarray(bed.velocities, float).reshape(-1, 3)

@@ -23,7 +23,7 @@ SPREAD_SMALL = os.path.join(ROOT, "experiments", "scenes", "spread_small.toml")
 R = 25e-6
 
 
-def made_up_layer(scene, keep_fraction, on_plate, cpu):
+def made_up_layer(scene, keep_fraction, on_plate, cpu, phase="done"):
     """A square monolayer of touching spheres (R = 25 um) over the plate, the spheres with x above
     ``keep_fraction`` of the box left out, carrying a recoater record as a pass leaves one."""
     bed = lattice_bed(R, 36, 6, 1)  # 1.8 mm x 0.3 mm: the scene's box
@@ -31,7 +31,7 @@ def made_up_layer(scene, keep_fraction, on_plate, cpu):
     bed = bed.subset(keep)
     bed.scene, bed.status, bed.material_names = scene.to_dict(), "settled", ["PA12_soft"]
     bed.provenance = {"cpu_time_s": cpu, "extra": {"stages": [{
-        "stage": "recoater", "work_j": 2e-10, "particles_in": 450, "particles_on_plate": on_plate,
+        "stage": "recoater", "phase": phase, "work_j": 2e-10, "particles_in": 450, "particles_on_plate": on_plate,
         "particles_past_far_edge": 450 - on_plate - 3, "particles_past_back_edge": 3}]}}
     return bed
 
@@ -67,6 +67,31 @@ def test_a_spreading_table_is_measured_by_its_layers_and_their_accounting(tmp_pa
     assert "layer_packing_fraction_mean" in head and "surface_rq_std" in head and "packing_fraction_mean" not in head
     page = (report / "index.html").read_text()
     assert "analysis.spreading.layer_metrics" in page and "coverage" in page
+
+
+def test_a_row_whose_tool_never_moved_is_not_averaged_as_a_layer(tmp_path):
+    """A pass whose supply never reached its release KE* (the run ran out of time in phase
+    "supply") left the supply as it lay: the study reports the row as failed, naming why, and
+    the point is the mean of the other seeds only."""
+    out, report = tmp_path / "runs", tmp_path / "report"
+    table = tmp_path / "speed.table"
+    write_table(table, ["description", "scene", "out", "recoater__speed", "seed"],
+                [[f"s{s}", f"'{SPREAD_SMALL}'", f"'{out}'", 0.05, s] for s in (1, 2, 3)])
+    base = load_scene(SPREAD_SMALL)
+    for s in (1, 2, 3):
+        scene = base.with_overrides({"recoater.speed": 0.05, "seed": s})
+        # seed 2: a full monolayer that the made-up pass never spread; seeds 1 and 3: half the window
+        made_up_layer(scene, 1.0 if s == 2 else 0.5, 200, 10.0, phase="supply" if s == 2 else "done").save(
+            os.path.join(row_folder(scene, str(out)), "bed.npz"))
+    res = subprocess.run([sys.executable, os.path.join(ROOT, "experiments", "study.py"), str(table), "--report",
+                          str(report)], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    study = json.loads((report / "study.json").read_text())
+    (point,) = study["points"]
+    assert point["n"] == 2 and point["seeds"] == [1, 3]
+    assert point["mean"]["coverage"] == pytest.approx(math.pi / 4 * 0.69 / 0.99, rel=0.02)
+    failed = [r for r in study["rows"] if r["state"] == "failed"]
+    assert [r["description"] for r in failed] == ["s2"] and "the tool never moved" in failed[0]["error"]
+    assert res.returncode != 0  # a study with a failed row says so by its exit status
 
 
 def test_a_spreading_row_runs_one_pass_through_yade_batch(tmp_path):
