@@ -56,6 +56,22 @@ def layer_record(bed, scene, on_plate) -> dict:
             "on_plate": int(on_plate)}
 
 
+def split_scenes(args, needed=("ke_supply", "ke_layer", "out")):
+    """(base, supply scene, layer scene) of a split run from the command line ``args`` (scene,
+    seed, ke_supply, ke_layer): the scene at the seed, released at ``ke_supply``'s KE*, its layer
+    settled at ``ke_layer``'s; None (with the message on stderr) when an option of ``needed`` is
+    missing."""
+    from yadelib.config import load_scene
+
+    for name in needed:
+        if getattr(args, name) is None:
+            print(f"--{name.replace('_', '-')} is needed", file=sys.stderr)
+            return None
+    base = load_scene(args.scene).with_overrides({"seed": args.seed})
+    return (base, base.with_overrides({"fidelity.ke_threshold": args.ke_supply}),
+            base.with_overrides({"fidelity.ke_threshold": args.ke_layer}))
+
+
 def run_yade(scene_supply, scene_layer, out, prepare=None):
     """One YADE pass releasing the supply at ``scene_supply``'s KE* and settling the layer at
     ``scene_layer``'s; ``prepare(run, pass_)``, if given, is called before the run starts (the
@@ -174,16 +190,12 @@ def main(argv=None):
     if a.supply_stats:
         supply_stats(a.supply_stats)
         return 0
-    from yadelib.config import load_scene
     from yadelib.fileio import atomic_write
 
-    for name in ("engine", "ke_supply", "ke_layer", "out"):
-        if getattr(a, name) is None:
-            print(f"--{name.replace('_', '-')} is needed", file=sys.stderr)
-            return 2
-    base = load_scene(a.scene).with_overrides({"seed": a.seed})
-    s_sup = base.with_overrides({"fidelity.ke_threshold": a.ke_supply})
-    s_lay = base.with_overrides({"fidelity.ke_threshold": a.ke_layer})
+    scenes = split_scenes(a, ("engine", "ke_supply", "ke_layer", "out"))
+    if scenes is None:
+        return 2
+    base, s_sup, s_lay = scenes
     os.makedirs(a.out, exist_ok=True)
     rec = (run_yade if a.engine == "yade" else run_lammps)(s_sup, s_lay, a.out)
     rec.update(engine=a.engine, seed=a.seed, ke_supply=a.ke_supply, ke_layer=a.ke_layer,

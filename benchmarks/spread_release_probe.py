@@ -163,17 +163,13 @@ def main(argv=None):
 
         print_contacts(a.contacts) if a.contacts else print_kinematics(a.kinematics, load_scene(a.scene))
         return 0
-    for name in ("ke_supply", "ke_layer", "out"):
-        if getattr(a, name) is None:
-            print(f"--{name.replace('_', '-')} is needed", file=sys.stderr)
-            return 2
-    from benchmarks.spread_ke_split import run_yade
-    from yadelib.config import load_scene
+    from benchmarks.spread_ke_split import run_yade, split_scenes
     from yadelib.fileio import atomic_write
 
-    base = load_scene(a.scene).with_overrides({"seed": a.seed})
-    s_sup = base.with_overrides({"fidelity.ke_threshold": a.ke_supply})
-    s_lay = base.with_overrides({"fidelity.ke_threshold": a.ke_layer})
+    scenes = split_scenes(a)
+    if scenes is None:
+        return 2
+    base, s_sup, s_lay = scenes
     os.makedirs(a.out, exist_ok=True)
     recorders, loads = [], {}
 

@@ -242,6 +242,13 @@ def parse_callgrind(data, cache_sim=False):
     return totals, program
 
 
+def callgrind_stem(t, cache_sim=False, variant=None) -> str:
+    """The path, without its extension, of a callgrind run's files in OUT (.out: valgrind's data,
+    .json: the parsed result): by state time, cache simulation and variant."""
+    tag = "" if variant is None else "_" + re.sub(r"[^a-zA-Z0-9]+", "_", variant).strip("_")
+    return os.path.join(OUT, f"callgrind_{t:.3f}{'_cache' if cache_sim else ''}{tag}")
+
+
 def callgrind(t, steps, cache_sim=False, variant=None):
     """Instructions (and with ``cache_sim`` the simulated L1 data-cache misses) of ``steps`` steps of a state,
     per function, from valgrind's callgrind collecting inside ``Scene::moveToNextTimeStep`` only
@@ -250,8 +257,7 @@ def callgrind(t, steps, cache_sim=False, variant=None):
     ``variant``: a name of VARIANTS, whose line is run after the load (an option's instructions
     against the base's, without the noise of timing)."""
     os.makedirs(OUT, exist_ok=True)
-    tag = "" if variant is None else "_" + re.sub(r"[^a-zA-Z0-9]+", "_", variant).strip("_")
-    data = os.path.join(OUT, f"callgrind_{t:.3f}{'_cache' if cache_sim else ''}{tag}.out")
+    data = callgrind_stem(t, cache_sim, variant) + ".out"
     line = VARIANTS[variant] if variant is not None else "pass"
     # YADE alone, not yadelib: yadelib's laws import scipy, whose scipy.stats fails to start under valgrind
     child = ("import sys; sys.path.insert(0, %r); import yade; from yade.wrapper import Omega; O = Omega(); O.load(%r); %s; "
@@ -382,8 +388,7 @@ def main():
             print(f"--variant: unknown {a.variant!r}; known: {list(VARIANTS)}", file=sys.stderr)
             sys.exit(2)
         res = callgrind(a.callgrind, a.steps, a.cache_sim, a.variant)
-        tag = "" if a.variant is None else "_" + re.sub(r"[^a-zA-Z0-9]+", "_", a.variant).strip("_")
-        with open(os.path.join(OUT, f"callgrind_{a.callgrind:.3f}{'_cache' if a.cache_sim else ''}{tag}.json"), "w") as f:
+        with open(callgrind_stem(a.callgrind, a.cache_sim, a.variant) + ".json", "w") as f:
             json.dump(res, f, indent=1)
         print("\n".join(callgrind_table(res, a.ns)))
     if a.lammps:
