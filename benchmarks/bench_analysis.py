@@ -32,6 +32,7 @@ from analysis.profiles import PackingProfile  # noqa: E402
 from yadelib.bed import Bed  # noqa: E402
 from yadelib.fileio import atomic_write  # noqa: E402
 from yadelib.provenance import peak_resident_set_bytes  # noqa: E402
+from yadelib.synthetic import FCC_BASIS, lattice_sites  # noqa: E402
 
 
 def jittered_bed(n, periodic=True, seed=0):
@@ -41,9 +42,7 @@ def jittered_bed(n, periodic=True, seed=0):
     cells_xy = max(4, int(round((n / 4 / 3) ** (1 / 3))))
     cells_z = int(np.ceil(n / (4 * cells_xy ** 2)))
     a = (4 * np.pi / 6 * np.sum(f * d_classes ** 3) / 0.6) ** (1 / 3)  # phi = 0.6
-    basis = np.array([[0, 0, 0], [0.5, 0.5, 0], [0.5, 0, 0.5], [0, 0.5, 0.5]])
-    g = np.stack(np.meshgrid(np.arange(cells_xy), np.arange(cells_xy), np.arange(cells_z), indexing="ij"), -1).reshape(-1, 3)
-    pos = ((g[:, None, :] + basis[None]) * a).reshape(-1, 3)[:n]
+    pos = lattice_sites(FCC_BASIS, (cells_xy, cells_xy, cells_z), a)[:n]
     pos += rng.normal(0, 0.08 * a, pos.shape)
     pos[:, 2] = np.abs(pos[:, 2]) + 35e-6
     L = cells_xy * a

@@ -52,7 +52,7 @@ SCENE = "experiments/scenes/reference_fast_1e5.toml"
 def fcc_bed(scene, n, rng):
     """(positions (n, 3), radii (n,)) [m]: n spheres of the scene's PSD on the first sites of an
     FCC lattice filling the periodic box sideways (an integer number of cells each way)."""
-    from yadelib import psd
+    from yadelib import psd, synthetic
 
     d, _ = psd.powder_particles(scene.powder, n, rng)
     d_max = float(d.max())
@@ -61,10 +61,8 @@ def fcc_bed(scene, n, rng):
     nx, ny = int(Lx // a_min), int(Ly // a_min)
     ax, ay = Lx / nx, Ly / ny
     az = a_min
-    basis = np.array([[0, 0, 0], [0.5, 0.5, 0], [0.5, 0, 0.5], [0, 0.5, 0.5]])
     nz = int(np.ceil(n / (4 * nx * ny)))
-    ijk = np.stack(np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij"), -1).reshape(-1, 3)
-    sites = (ijk[:, None, :] + basis[None, :, :]).reshape(-1, 3) * [ax, ay, az]
+    sites = synthetic.lattice_sites(synthetic.FCC_BASIS, (nx, ny, nz), (ax, ay, az))
     sites = sites[np.lexsort((sites[:, 1], sites[:, 0], sites[:, 2]))][:n]
     sites[:, 2] += d_max / 2 + 1e-7
     return sites, d / 2

@@ -35,10 +35,22 @@ SIMPLE_CUBIC_PACKING_FRACTION = math.pi / 6.0
 FCC_PACKING_FRACTION = math.pi / (3.0 * math.sqrt(2.0))
 
 
-def _lattice_bed(basis, cells, a, radius, height_factor=2.0, **kwargs):
+FCC_BASIS = ((0.0, 0.0, 0.0), (0.5, 0.5, 0.0), (0.5, 0.0, 0.5), (0.0, 0.5, 0.5))
+"""The four sites of a face-centred cubic cell, in cell lengths."""
+
+
+def lattice_sites(basis, cells, spacing) -> np.ndarray:
+    """(n, 3) sites [m] of ``cells`` = (nx, ny, nz) lattice cells of side ``spacing`` [m] (a
+    number, or one per axis), each holding the ``basis`` sites (in cell lengths): cell by cell,
+    x slowest, then y, then z, the basis in its order within a cell."""
     nx, ny, nz = cells
     grid = np.stack(np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij"), -1).reshape(-1, 3)
-    pos = ((grid[:, None, :] + np.asarray(basis)[None, :, :]) * a).reshape(-1, 3)
+    return ((grid[:, None, :] + np.asarray(basis, float)[None, :, :]) * spacing).reshape(-1, 3)
+
+
+def _lattice_bed(basis, cells, a, radius, height_factor=2.0, **kwargs):
+    nx, ny, nz = cells
+    pos = lattice_sites(basis, cells, a)
     pos[:, 2] += radius
     box_high = [nx * a, ny * a, height_factor * nz * a]
     return Bed(positions=pos, radii=np.full(len(pos), radius), box_low=[0, 0, 0], box_high=box_high,
@@ -53,8 +65,7 @@ def simple_cubic_bed(cells=(6, 6, 12), spacing=1.0, **kwargs) -> Bed:
 def fcc_bed(cells=(4, 4, 8), cell_length=1.0, **kwargs) -> Bed:
     """FCC lattice of ``cells`` = (nx, ny, nz) cubic cells of side a [m] (4 spheres each),
     radius a / (2 sqrt 2)."""
-    basis = [[0, 0, 0], [0.5, 0.5, 0], [0.5, 0, 0.5], [0, 0.5, 0.5]]
-    return _lattice_bed(basis, cells, cell_length, cell_length / (2 * math.sqrt(2.0)), **kwargs)
+    return _lattice_bed(FCC_BASIS, cells, cell_length, cell_length / (2 * math.sqrt(2.0)), **kwargs)
 
 
 def ideal_gas_bed(n, lengths=(1.0, 1.0, 1.0), radius=0.05, rng=None, radii=None) -> Bed:
