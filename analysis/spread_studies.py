@@ -32,11 +32,14 @@ PASS_QUANTITIES = {
     "run_cpu_s": ("s", "CPU time of the whole run (supply, traverse, settling)"),
     "max_particle_speed": ("m/s", "largest translational speed of the bed's spheres at the end (a layer at rest: ~0)"),
     "max_vertical_spin": ("rad/s", "largest |angular velocity about z| of the bed's spheres at the end"),
+    "supply_release_ke_star": ("-", "KE* of the supply when it was released (the tool started)"),
+    "supply_released_by_cap": ("-", "1 where supply.max_settle_time released the supply, 0 where its KE* did"),
 }
 TABULATED = tuple(k for k, _, _ in PLOTTED) + (
     "layer_packing_fraction_sd", "surface_ra", "layer_thickness", "gap_packing_fraction", "empty_patch_area",
     "layer_to_supply_mean_diameter", "segregation_depth", "particles_on_plate", "particles_past_far_edge",
-    "particles_past_back_edge", "tool_work_j", "run_cpu_s", "max_particle_speed", "max_vertical_spin")
+    "particles_past_back_edge", "tool_work_j", "run_cpu_s", "max_particle_speed", "max_vertical_spin",
+    "supply_release_ke_star", "supply_released_by_cap")
 UNITS = {k: v[0] for k, v in {**LAYER_QUANTITIES, **PASS_QUANTITIES}.items()}
 
 
@@ -48,13 +51,16 @@ def recoater_record(bed) -> dict:
 
 
 def pass_numbers(bed) -> dict:
-    """The accounting, the tool's work [J] and the run's CPU time [s] from the recoater stage's
-    record in ``bed.provenance`` (empty where the bed holds none)."""
+    """The accounting, the tool's work [J], the supply's release and the run's CPU time [s] from
+    the recoater stage's record in ``bed.provenance`` (empty where the bed holds none)."""
     prov = bed.provenance or {}
     rec = recoater_record(bed)
     out = {k: rec[k] for k in PASS_QUANTITIES if k in rec}
     if "work_j" in rec:
         out["tool_work_j"] = rec["work_j"]
+    if rec.get("supply_release"):  # (beds from before the release rule lack it)
+        out["supply_release_ke_star"] = rec["supply_release"]["ke_star"]
+        out["supply_released_by_cap"] = float(rec["supply_release"]["rule"] == "capped")
     if prov.get("cpu_time_s") is not None:
         out["run_cpu_s"] = prov["cpu_time_s"]
     return out

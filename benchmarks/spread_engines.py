@@ -144,16 +144,21 @@ def report_markdown(command, scene, comp, records, missing) -> str:
              "measured by `analysis.spreading.layer_analysis` over the window of `yadelib.spreading.layer_window`. "
              "Rows: mean ± sample s.d. over seeds (n); spread = sqrt(sd_yade² + sd_lammps²); targets: layer φ "
              "within ±0.01, mass per area within ±3 % of YADE's. Column `pass` of the runs: `done` when the "
-             "traverse ran, `supply` when the supply never settled (no traverse: the layer is the supply as it lay).", ""]
+             "traverse ran; a run whose supply was never released (phase `supply`: no traverse, the bed is the "
+             "supply as it lay) is left out, as the studies leave it out (`analysis.spread_studies.layer_numbers`). "
+             "Column `release`: `settled` (KE* below the release threshold) or `capped` "
+             "(`supply.max_settle_time`), with the KE* then.", ""]
     if missing:
         lines += ["Runs without a layer (left out): " + ", ".join(missing) + ".", ""]
     lines += ["## The layer", "", layer_comparison_table(comp), "", "![side by side](lammps_comparison.png)", "",
               "## The runs", "",
-              "| engine | seed | status | pass | on plate | in front | past edge (far + back) | steps | CPU [s] | "
-              "particle-steps / CPU s |", "|---|---|---|---|---|---|---|---|---|---|"]
+              "| engine | seed | status | pass | release (KE*) | on plate | in front | past edge (far + back) | steps | "
+              "CPU [s] | particle-steps / CPU s |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in records:
         done = r.get("phase", "done" if r.get("traverse_simulated_s") else "–")
-        lines.append(f"| {r['engine']} | {r['seed']} | {r['status']} | {done} | {r['particles_on_plate']} | "
+        release = r.get("supply_release")
+        release = f"{release['rule']} ({release['ke_star']:.2g})" if release else "–"
+        lines.append(f"| {r['engine']} | {r['seed']} | {r['status']} | {done} | {release} | {r['particles_on_plate']} | "
                      f"{r['particles_in_front']} | {r['particles_past_edge']} "
                      f"({r.get('particles_past_far_edge', '–')} + {r.get('particles_past_back_edge', '–')}) | "
                      f"{r['steps']} | {_f(r['cpu_time_s'], '{:.0f}')} | {_f(r['particle_steps_per_cpu_s'], '{:.3g}')} |")
@@ -196,7 +201,11 @@ def main(argv=None):
                 continue
             run_one(engine, scene_path, seed, args.set, folder, os.path.join(runs, "runs.log"), scene_id)
             if os.path.exists(os.path.join(folder, "layer.json")) and os.path.exists(os.path.join(folder, "bed.npz")):
-                records.append(run_record(folder, engine))
+                record = run_record(folder, engine)
+                if record.get("phase") == "supply":
+                    missing.append(f"{engine} seed {seed} (its supply was never released: no traverse)")
+                    continue
+                records.append(record)
                 groups.append(engine)
             elif not any(m.startswith(f"{engine} seed {seed} ") for m in missing):
                 missing.append(f"{engine} seed {seed}")

@@ -45,7 +45,7 @@ def measure_layer(bed, supply, scene):
     record.update({k: extra[k] for k in ("particles_in", "particles_on_plate", "particles_in_front",
                                          "particles_past_edge", "particles_past_far_edge", "particles_past_back_edge")})
     record.update({"status": bed.status, "engine": "lammps", "phase": extra["phase"], "tool": extra["tool"], "plate": extra["plate"],
-                   "supply": extra["supply"], "lammps_tool": extra["lammps_tool"],
+                   "supply": extra["supply"], "supply_release": extra["supply_release"], "lammps_tool": extra["lammps_tool"],
                    "supply_spilled": extra["supply_spilled"],
                    "max_overlap_fraction_traverse": extra["max_overlap_fraction_traverse"], "traverse_simulated_s": extra["traverse_simulated_s"],
                    "run_wall_s": p["wall_time_s"], "run_cpu_s": p["cpu_time_s"], "particle_steps": p["particle_steps"],

@@ -72,7 +72,7 @@ def measure_layer(bed, scene, run):
     record.update({k: v for k, v in rec.items() if k.startswith("particles_") or k in ("conserved", "lower_layers_collected")})
     p = bed.provenance
     record.update({"status": bed.status, "engine": "yade", "phase": rec["phase"], "tool": rec["tool"], "plate": rec["plate"], "supply": rec["supply"],
-                   "tool_work_j": rec["work_j"], "traverse_simulated_s": rec["traverse_simulated_s"],
+                   "supply_release": rec.get("supply_release"), "tool_work_j": rec["work_j"], "traverse_simulated_s": rec["traverse_simulated_s"],
                    "traverse_wall_s": rec["traverse_wall_s"], "run_wall_s": p["wall_time_s"],
                    "run_cpu_s": p["cpu_time_s"], "particle_steps": p["particle_steps"], "seed": scene.seed,
                    "layer_x_range_m": list(layer_window(scene)), "scene_id": scene.identity()})

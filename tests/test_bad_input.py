@@ -120,6 +120,12 @@ BAD_SPREADING = [
     ("recoater.x_end=1.0", "recoater.x_end"),
     ("plate.kind=\"glass\"", "plate.kind"),
     ("supply.kind=\"pile\"", "supply.kind"),
+    ("supply.ke_threshold=-1e-4", "supply.ke_threshold"),
+    ("supply.ke_threshold=\"low\"", "supply.ke_threshold"),
+    ("supply.max_settle_time=-0.1", "supply.max_settle_time"),
+    ("supply.max_settle_time=0.01", "supply.max_settle_time"),  # below twice the fall from insertion.z_top
+    ("supply.max_settle_time=0.5", "supply.max_settle_time"),  # not below stopping.max_time
+    ("supply.colour=1", "supply.colour"),
 ]
 
 

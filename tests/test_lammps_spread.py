@@ -51,6 +51,7 @@ def test_every_particle_is_accounted_for_through_a_lammps_pass(blade_pass):
     assert extra["tool"]["kind"] == "blade" and extra["fix"] == "wall/gran/region" and extra["phase"] == "done"
     assert extra["traverse_frames"] >= 20 and 0 < extra["max_overlap_fraction_traverse"] < 0.15  # the pass's frames
     assert bed.provenance["engine"] == "lammps" and bed.provenance["scene_id"] == scene.identity()
+    assert extra["supply_release"]["rule"] == "settled" and extra["supply_release"]["ke_star"] < 1e-3
 
 
 def test_the_lammps_layer_is_measured_by_the_shared_analysis(blade_pass):

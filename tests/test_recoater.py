@@ -56,6 +56,8 @@ def test_every_particle_is_accounted_for_through_a_pass(blade_pass):
     record = bed.provenance["extra"]["stages"][0]
     assert record["tool"]["kind"] == "blade" and record["tool"]["gap"] == 180e-6 and record["tool"]["speed"] == 0.1
     assert record["particles_past_edge"] == acc["particles_past_edge"]
+    # released by its KE* (the scene's threshold: no supply.ke_threshold), no cap
+    assert record["supply_release"]["rule"] == "settled" and record["supply_release"]["ke_star"] < 1e-3
 
 
 def test_the_layer_mass_per_area_stays_below_gap_times_density_times_0_74(blade_pass):

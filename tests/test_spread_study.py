@@ -114,6 +114,8 @@ def test_a_spreading_row_runs_one_pass_through_yade_batch(tmp_path):
     n = row["numbers"]
     assert n["particles_on_plate"] > 0 and n["particles_past_far_edge"] > 0 and n["tool_work_j"] > 0
     assert 0 < n["coverage"] <= 1 and 0 < n["layer_packing_fraction"] < 0.74 and n["run_cpu_s"] > 0
+    # released by its KE* below the scene's threshold (spread_small: 1e-4), not by a cap
+    assert n["supply_released_by_cap"] == 0.0 and 0 < n["supply_release_ke_star"] < 1e-4
     folder = os.path.join(ROOT, row["folder"])
     assert os.path.exists(os.path.join(folder, "supply.npz")) and not os.path.exists(os.path.join(folder, "vtk"))
     from yadelib.bed import Bed

@@ -344,9 +344,17 @@ class Supply:
     insertion volume (its x extent ``insertion.x_min``..``x_max``) and settled by the scene's
     stopping rule before the tool moves.  kind: ``heap``, poured freely; ``column``, a dosed
     column held between two walls at insertion.x_min and x_max while it settles, released (walls
-    removed) as the tool starts."""
+    removed) as the tool starts.  The release (``yadelib.spreading.supply_release``): the tool starts
+    once every particle is in, the last group has left the insertion volume and KE* <
+    ``ke_threshold`` (0: the scene's ``stopping.ke_threshold``) at ``stopping.quiet_checks``
+    successive checks, or, with ``max_settle_time`` [s] > 0, once that much simulated time has passed
+    since the last insertion, whatever KE* is then (a supply whose spheres keep spinning on the spot,
+    e.g. about z on a smooth plate, is released instead of holding the run to ``stopping.max_time``);
+    the bed's provenance says which rule released it and at what KE*."""
 
     kind: str = "heap"
+    ke_threshold: float = field(default=0.0, metadata=ADDED_LATER)
+    max_settle_time: float = field(default=0.0, metadata=ADDED_LATER)
 
 
 @dataclass(frozen=True)
@@ -862,7 +870,7 @@ def scene_from_dict(data: dict) -> Scene:
     )
     if checks.max_overlap_fraction >= 1:
         raise ConfigError("checks.max_overlap_fraction", checks.max_overlap_fraction, "must be in (0, 1)")
-    plate, supply, recoater = _spreading(data, box, insertion, powder)
+    plate, supply, recoater = _spreading(data, box, insertion, powder, stopping, gravity)
     scene = Scene(name=name, seed=seed, gravity=gravity, materials=materials, powder=powder, box=box,
                   insertion=insertion, contact=contact, time_step=time_step, stopping=stopping, checks=checks,
                   plate=plate, supply=supply, recoater=recoater)
@@ -880,10 +888,11 @@ def _section_fields(cls, data: dict, where: str, kind: str, own: dict):
                               f"{' or '.join(repr(k) for k in kinds)} only, not {kind!r}")
 
 
-def _spreading(data: dict, box: Box, insertion: Insertion, powder: Powder) -> tuple:
+def _spreading(data: dict, box: Box, insertion: Insertion, powder: Powder, stopping: Stopping,
+               gravity: float) -> tuple:
     """(plate, supply, recoater) of the optional sections [plate], [supply], [recoater], checked
-    against the box, the insertion volume (the supply) and the powder; (None, None, None) for a
-    scene without them."""
+    against the box, the insertion volume (the supply), the powder and the stopping rule (the
+    supply's release cap); (None, None, None) for a scene without them."""
     from .psd import powder_diameter_bounds
 
     p, u, r = data.get("plate"), data.get("supply"), data.get("recoater")
@@ -973,7 +982,28 @@ def _spreading(data: dict, box: Box, insertion: Insertion, powder: Powder) -> tu
 
     u = {} if u is None else u
     _check_keys(Supply, u, "supply")
-    supply = Supply(kind=_choice("supply.kind", u.get("kind", "heap"), SUPPLY_KINDS))
+    supply = Supply(kind=_choice("supply.kind", u.get("kind", "heap"), SUPPLY_KINDS),
+                    ke_threshold=_number("supply.ke_threshold", u.get("ke_threshold", 0.0)),
+                    max_settle_time=_number("supply.max_settle_time", u.get("max_settle_time", 0.0)))
+    if supply.ke_threshold < 0:
+        raise ConfigError("supply.ke_threshold", supply.ke_threshold,
+                          "must be >= 0 (0: the scene's stopping.ke_threshold releases the supply)")
+    if supply.max_settle_time < 0:
+        raise ConfigError("supply.max_settle_time", supply.max_settle_time,
+                          "must be >= 0 [s] (0: no cap, the supply is released only by its KE*)")
+    if supply.max_settle_time > 0:
+        fall = math.sqrt(2.0 * max(insertion.z_top - plate_top, 0.0) / gravity) if gravity > 0 else 0.0
+        if supply.max_settle_time < 2.0 * fall:
+            raise ConfigError("supply.max_settle_time", supply.max_settle_time,
+                              f"must be >= twice the free-fall time from insertion.z_top to the plate "
+                              f"({2.0 * fall:.4g} s): a shorter cap releases a supply whose last group is still falling")
+        if stopping.max_settle_time > 0 and supply.max_settle_time >= stopping.max_settle_time:
+            raise ConfigError("supply.max_settle_time", supply.max_settle_time,
+                              f"must be < stopping.max_settle_time = {stopping.max_settle_time} s, which would end "
+                              "the run before the cap releases the supply")
+        if supply.max_settle_time >= stopping.max_time:
+            raise ConfigError("supply.max_settle_time", supply.max_settle_time,
+                              f"must be < stopping.max_time = {stopping.max_time} s, which would end the run first")
     x_lo, x_hi = insertion.x_min, insertion.x_max
     if x_lo is None and x_hi is None:
         raise ConfigError("insertion.x_min", None, "must be set with a [recoater]: the supply is poured into an "

@@ -303,7 +303,10 @@ def lammps_setup(scene: Scene, pair: str = "granular_tsuji", insertion_velocity:
     x0, x1, y0, y1 = ins.lateral_bounds(box)
     ix, iy = (r_max if flag else 0.0 for flag in region_inset(scene))
     insertion_box = (x0 + ix, x1 - ix, y0 + iy, y1 - iy, ins.z_bottom, ins.z_top)
-    n_settle = max(1, int(round(scene.stopping.max_settle_time / dt))) if scene.stopping.max_settle_time > 0 else 0
+    settle_cap = scene.stopping.max_settle_time
+    if spreading and scene.supply.max_settle_time > 0:  # the supply's release cap (below stopping's: config)
+        settle_cap = scene.supply.max_settle_time
+    n_settle = max(1, int(round(settle_cap / dt))) if settle_cap > 0 else 0
     grid = ranks.processor_grid(scene.checks.ranks, box.length_x, box.length_y, d_max)
     return LammpsSetup(scene=scene, pair=pair, insertion_velocity=ins.velocity_rule, dt=dt, n_settle=n_settle,
                        processors=grid,
@@ -397,11 +400,12 @@ def _retry_lines(setup: LammpsSetup, g: int, fixes: list, expected: int, wanted:
     return out
 
 
-def settle_lines(setup: LammpsSetup, end: str, loop: str, finish: str) -> list:
-    """Input lines that run until KE* < ke_threshold at ``stopping.quiet_checks`` successive checks
-    (the rule of yadelib.deposition) or step ``end``, then jump to label ``finish``; ``loop``
-    names the loop's label (labels are unique in a script)."""
-    q, thr = setup.scene.stopping.quiet_checks, _g(setup.scene.stopping.ke_threshold)
+def settle_lines(setup: LammpsSetup, end: str, loop: str, finish: str, threshold: float = None) -> list:
+    """Input lines that run until KE* < ``threshold`` (None: ``stopping.ke_threshold``) at
+    ``stopping.quiet_checks`` successive checks (the rule of yadelib.deposition) or step ``end``,
+    then jump to label ``finish``; ``loop`` names the loop's label (labels are unique in a script)."""
+    q = setup.scene.stopping.quiet_checks
+    thr = _g(setup.scene.stopping.ke_threshold if threshold is None else threshold)
     out = [f"label           {loop}",
            f"fix             settle all halt {_g(setup.n_check)} v_ke_star < {thr} error continue",
            f"if \"$(step) < {end}\" then \"run {end} upto post no\"",
@@ -425,11 +429,12 @@ def dump_line(name: str) -> str:
 
 
 def input_script(setup: LammpsSetup, extra_walls: list = (), after_insertion: list = (),
-                 after_settling: list = None) -> str:
+                 after_settling: list = None, settle_threshold: float = None) -> str:
     """The LAMMPS input of a deposition (``in.deposit``).  ``extra_walls``: lines added after the
     floor's (more walls, e.g. a tool); ``after_insertion``: lines run once every group is in (and
     its count checked); ``after_settling``: lines that replace the final dump
-    (they must end with the bed's dump and the ``YADELIB_END`` marker)."""
+    (they must end with the bed's dump and the ``YADELIB_END`` marker); ``settle_threshold``: the
+    settling's KE* threshold (None: ``stopping.ke_threshold``; a supply's release threshold)."""
     s = setup.scene
     box, ins = s.box, s.insertion
     names = [_text("materials", n) for n in setup.material_names]
@@ -545,7 +550,7 @@ def input_script(setup: LammpsSetup, extra_walls: list = (), after_insertion: li
     q = s.stopping.quiet_checks
     add(f"# ---- settling: KE* < ke_threshold at {'two' if q == 2 else _g(q)} successive checks (as yadelib.deposition), "
         "until max_time")
-    L += settle_lines(setup, end, "settle_loop", "finish")
+    L += settle_lines(setup, end, "settle_loop", "finish", settle_threshold)
     add("label           finish")
     if after_settling is not None:
         L += list(after_settling)

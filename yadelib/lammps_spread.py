@@ -6,8 +6,9 @@ One LAMMPS input (``in.deposit``) built on ``yadelib.lammps`` (its insertion, it
 its contact law arguments from ``yadelib.laws``, its safe names and ``%.17g`` numbers):
 
 1. **supply**: the scene's insertion (fix pour into the insertion sub-rectangle in front of the
-   tool, as ``lammps.deposit``) settles by the scene's rule (the last group has left the
-   insertion volume, KE* below ``stopping.ke_threshold`` at ``quiet_checks`` successive checks)
+   tool, as ``lammps.deposit``) settles by YADE's release rule (``spreading.supply_release``: the
+   last group has left the insertion volume, KE* below the release threshold at ``quiet_checks``
+   successive checks, or ``supply.max_settle_time`` after the last insertion, whatever KE* is)
    with the tool standing at ``recoater.x_start`` behind it and, for ``supply.kind = "column"``,
    the column's two walls (``yadelib.spreading.column_walls``) in place; the settled supply is
    dumped (``supply.dump``) and the column's walls removed;
@@ -180,14 +181,23 @@ def collector_lines(setup: lammps.LammpsSetup) -> list:
 def pass_lines(setup: lammps.LammpsSetup) -> list:
     """After the supply has settled (or not): dump it, release the column, traverse, settle, dump the layer."""
     s, tool = setup.scene, setup.scene.recoater
-    thr, n_trav = _g(s.stopping.ke_threshold), traverse_steps(setup)
-    end = "${n_end}" if setup.n_settle else _g(setup.n_max)  # the supply's cap (lammps.input_script)
-    L = [
-        "if \"${all_in} == 0\" then \"jump SELF spread_end\"    # a short insertion",
-        f"if \"$(step) >= {end}\" then \"print 'YADELIB_SUPPLY_NOT_SETTLED step=$(step)'\" \"jump SELF spread_end\"",
-        f"if \"$(v_ke_star) >= {thr}\" then \"print 'YADELIB_SUPPLY_NOT_SETTLED step=$(step)'\" \"jump SELF spread_end\"",
-        lammps.dump_line(SUPPLY_DUMP),
-        f"print           \"YADELIB_SUPPLY step=$(step) atoms=$(count(all)) far=$(v_far) back=$(v_back)\""]
+    threshold, cap = spreading.supply_release(s)
+    thr, n_trav = _g(threshold), traverse_steps(setup)
+    not_settled = "\"print 'YADELIB_SUPPLY_NOT_SETTLED step=$(step)'\" \"jump SELF spread_end\""
+    L = ["if \"${all_in} == 0\" then \"jump SELF spread_end\"    # a short insertion",
+         f"if \"$(step) >= {_g(setup.n_max)}\" then {not_settled}    # stopping.max_time"]
+    if cap > 0:  # ${n_end} is supply.max_settle_time after the last insertion (lammps_setup): released there
+        L += ["variable        capped equal 0",
+              "if \"$(step) >= ${n_end}\" then \"variable capped equal 1\"    # supply.max_settle_time",
+              f"if \"${{capped}} == 0 && $(v_ke_star) >= {thr}\" then {not_settled}"]
+    else:
+        if setup.n_settle:
+            L.append(f"if \"$(step) >= ${{n_end}}\" then {not_settled}    # stopping.max_settle_time")
+        L += ["variable        capped equal 0",
+              f"if \"$(v_ke_star) >= {thr}\" then {not_settled}"]
+    L += [lammps.dump_line(SUPPLY_DUMP),
+          "print           \"YADELIB_SUPPLY step=$(step) atoms=$(count(all)) far=$(v_far) back=$(v_back) "
+          "capped=${capped} ke_star=$(v_ke_star)\""]
     if s.supply.kind == "column":
         L += _unfix(setup, "column1_") + _unfix(setup, "column2_") + ["region          column1 delete",
                                                                        "region          column2 delete"]
@@ -217,7 +227,7 @@ def pass_lines(setup: lammps.LammpsSetup) -> list:
 def spread_script(setup: lammps.LammpsSetup) -> str:
     """The whole LAMMPS input of a spreading run."""
     return lammps.input_script(setup, extra_walls=tool_lines(setup), after_insertion=collector_lines(setup),
-                               after_settling=pass_lines(setup))
+                               after_settling=pass_lines(setup), settle_threshold=spreading.supply_release(setup.scene)[0])
 
 
 def _marker(log: str, name: str) -> dict:
@@ -287,6 +297,9 @@ def spread_layer(scene: Scene, folder, *, pair: str = "granular_tsuji", seed: in
     extra = {**largest_overlaps(setup, folder), "stage": "recoater", "tool": scene.to_dict()["recoater"], "plate": scene.to_dict()["plate"],
              "supply": scene.to_dict()["supply"], "phase": "done" if traversed else "supply", "tool_x_m": tool_x,
              "supply_settled_step": int(supply_mark["step"]) if supply_mark else None,
+             "supply_release": {"rule": spreading.CAPPED_RELEASE if int(float(supply_mark["capped"])) else
+                                spreading.SETTLED_RELEASE, "ke_star": float(supply_mark["ke_star"]),
+                                "time_s": int(supply_mark["step"]) * setup.dt} if supply_mark else None,
              "supply_spilled": spilled,
              "traverse_simulated_s": n_trav * setup.dt if traversed else None, **tool_record(setup), **account}
     bed = lammps.read_run(setup, folder, result, dump=BED_DUMP, n_expected=setup.n_particles - collected, extra=extra)

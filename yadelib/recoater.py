@@ -5,8 +5,9 @@ builds the plate before the run.  Phases (``phase``):
 
 * ``supply``: the deposition pours the supply (the scene's insertion, into its x sub-rectangle
   in front of the tool at rest) and it settles: every particle in, the last group out of the
-  insertion volume and KE* below ``stopping.ke_threshold`` at ``stopping.quiet_checks``
-  successive checks; a dosing column's walls are then taken out (``engine.retire_bodies``: a
+  insertion volume and KE* below the release threshold at ``stopping.quiet_checks`` successive
+  checks, or ``supply.max_settle_time`` after the last insertion (``spreading.supply_release``,
+  the rule LAMMPS' pass applies too; ``record`` keeps which); a dosing column's walls are then taken out (``engine.retire_bodies``: a
   heap released on a smooth plate runs off it, spheres without rolling resistance rolling for
   ever) and the tool starts;
 * ``traverse``: the tool, facets of the box's wall material (``geometry.recoater_triangles``:
@@ -89,6 +90,7 @@ class RecoaterPass(Stage):
         self.vtk_dir, self.vtk_frames, self.supply_path, self.progress_every = vtk_dir, vtk_frames, supply_path, progress_every
         self.phase = SUPPLY
         self.quiet = 0
+        self.release = None  # how the supply was released: {"rule", "ke_star", "time_s"} (see _start)
         self.travelled = 0.0
         self.total_work = 0.0
         self.tool_ids, self.plate_ids, self.column_ids = [], [], []
@@ -174,11 +176,17 @@ class RecoaterPass(Stage):
 
     def on_chunk(self, run) -> None:
         if self.phase == SUPPLY:
-            stop = self.scene.stopping
-            settled = (not run.queue and run.last_group_has_left() and run.history["ke_star"][-1] < stop.ke_threshold)
+            from . import engine
+
+            threshold, cap = spreading.supply_release(self.scene)
+            ke_star = run.history["ke_star"][-1]
+            settled = not run.queue and run.last_group_has_left() and ke_star < threshold
             self.quiet = self.quiet + 1 if settled else 0
-            if self.quiet >= stop.quiet_checks:
-                self._start(run)
+            waited = None if run.queue or run.last_insertion_time is None else engine.O.time - run.last_insertion_time
+            if self.quiet >= self.scene.stopping.quiet_checks:
+                self._start(run, spreading.SETTLED_RELEASE, ke_star)
+            elif cap > 0 and waited is not None and waited >= cap:
+                self._start(run, spreading.CAPPED_RELEASE, ke_star)
         elif self.phase == TRAVERSE:
             self._progress(run)
         self._export_vtk(run)
@@ -190,12 +198,15 @@ class RecoaterPass(Stage):
         return self.total_work
 
     # ------------------------------------------------------------------ the traverse
-    def _start(self, run):
+    def _start(self, run, rule, ke_star):
+        """Release the supply (by ``rule``, ``spreading.SETTLED_RELEASE`` or ``CAPPED_RELEASE``, at
+        ``ke_star``) and start the traverse."""
         from yade.wrapper import PyRunner, RotationEngine, TranslationEngine
 
         from . import engine
 
         O, tool = engine.O, self.tool
+        self.release = {"rule": rule, "ke_star": float(ke_star), "time_s": float(O.time - run.t0)}
         if self.supply_path:
             run.ys.to_bed(status="supply settled").save(self.supply_path)
         if self.column_ids:  # the dosed column is released as the tool starts
@@ -215,7 +226,8 @@ class RecoaterPass(Stage):
         self.phase = TRAVERSE
         self.traverse_times = (float(O.time), time.time())
         self.next_vtk_time = float(O.time)
-        run.log(f"[{self.scene.name}] supply settled ({run.n_total} particles): the {tool.kind} starts at x = "
+        how = "settled" if rule == spreading.SETTLED_RELEASE else f"released by supply.max_settle_time at KE* {ke_star:.3g}"
+        run.log(f"[{self.scene.name}] supply {how} ({run.n_total} particles): the {tool.kind} starts at x = "
                 f"{tool.x_start * 1e3:.3f} mm, {tool.speed} m/s, gap {tool.gap * 1e6:.1f} um")
 
     def _engine(self, label):
@@ -312,13 +324,14 @@ class RecoaterPass(Stage):
         """What a bed's provenance keeps of the pass."""
         extra = {"bed_plate": self.bed_plate} if self.bed_plate else {}
         return {**extra, "stage": "recoater", "layer": self.layer, "tool": self.scene.to_dict()["recoater"], "plate": self.scene.to_dict()["plate"],
-                "supply": self.scene.to_dict()["supply"], "phase": self.phase, "travelled_m": self.travelled,
+                "supply": self.scene.to_dict()["supply"], "phase": self.phase, "supply_release": self.release,
+                "travelled_m": self.travelled,
                 "tool_x_m": self.x, "work_j": self.total_work, "traverse_simulated_s": (self.traverse_duration or (None,))[0],
                 "traverse_wall_s": (self.traverse_duration or (None, None))[1], **self.accounting(run)}
 
 
     # ------------------------------------------------------------------ checkpoints
-    _STATE = ("phase", "quiet", "travelled", "total_work", "tool_ids", "plate_ids", "column_ids", "collected",
+    _STATE = ("phase", "quiet", "release", "travelled", "total_work", "tool_ids", "plate_ids", "column_ids", "collected",
               "collected_back", "vtk_frame", "next_vtk_time", "traverse_duration")
 
     def state(self) -> dict:
@@ -333,7 +346,7 @@ class RecoaterPass(Stage):
         """Take the state of :meth:`state` back, on a pass made anew for ``Deposition.resume`` (its
         bodies and engines come back with YADE's file: :meth:`prepare` is not called)."""
         for k in self._STATE:
-            value = state[k]
+            value = state.get(k) if k == "release" else state[k]  # (checkpoints before the release rule lack it)
             setattr(self, k, tuple(value) if k == "traverse_duration" and value is not None else value)
         if "traverse_times" in state:
             simulated, wall = state["traverse_times"]

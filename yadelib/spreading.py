@@ -41,6 +41,19 @@ def tool_top(scene) -> float:
     return bottom + tool.height if tool.height else scene.box.height - powder_diameter_bounds(scene.powder)[1]
 
 
+SETTLED_RELEASE, CAPPED_RELEASE = "settled", "capped"
+"""How a supply was released (``supply_release``): by its KE*, or by ``supply.max_settle_time``."""
+
+
+def supply_release(scene) -> tuple:
+    """(KE* threshold, cap [s]) of the supply's release, the rule both engines apply (``Supply``):
+    the tool starts at KE* < the threshold at ``stopping.quiet_checks`` successive checks (the
+    threshold ``supply.ke_threshold``, or the scene's ``stopping.ke_threshold`` where that is 0),
+    or once the cap has passed since the last insertion (0: no cap)."""
+    supply = scene.supply
+    return supply.ke_threshold or scene.stopping.ke_threshold, supply.max_settle_time
+
+
 def column_walls(scene) -> tuple:
     """A dosing column's walls: ([(x_lo, x_hi) of the back wall, of the front wall], height) [m],
     each wall one largest diameter thick, its inner face at insertion.x_min / x_max, from the floor
