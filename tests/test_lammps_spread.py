@@ -27,6 +27,9 @@ TINY = {  # the small spreading scene cut down: 60 spheres in a dosing column
 }
 
 
+ROLLER_CAP = 0.03  # [s]: the roller scene's supply.max_settle_time (0.05 s) is not below TINY's max_time
+
+
 def tiny(**more):
     return load_scene(SPREAD_SMALL).with_overrides({**TINY, **more})
 
@@ -92,7 +95,7 @@ def test_a_counter_rotating_lammps_roller_spreads_a_layer_and_conserves_the_part
 
     scene = load_scene(os.path.join(ROOT, "experiments", "scenes", "spread_small_roller.toml")).with_overrides(
         {**TINY, "insertion.x_min": 210e-6, "insertion.x_max": 500e-6, "recoater.x_start": 105e-6,
-         "recoater.x_end": 650e-6})
+         "recoater.x_end": 650e-6, "supply.max_settle_time": ROLLER_CAP})
     script = spread_script(spread_setup(scene))
     assert "cylinder y" in script and "rotate v_tool_theta" in script and " 0 -1 0" in script
     bed, supply, acc = spread_layer(scene, tmp_path)
@@ -110,7 +113,8 @@ def test_the_tool_keeps_its_contacts_through_the_release(recoater):
     unfixed and made anew at the release)."""
     from yadelib.lammps_spread import spread_script, spread_setup
 
-    roller = {"insertion.x_min": 210e-6, "insertion.x_max": 500e-6, "recoater.x_start": 105e-6, "recoater.x_end": 650e-6}
+    roller = {"insertion.x_min": 210e-6, "insertion.x_max": 500e-6, "recoater.x_start": 105e-6, "recoater.x_end": 650e-6,
+              "supply.max_settle_time": ROLLER_CAP}
     setup = spread_setup(load_scene(os.path.join(ROOT, "experiments", "scenes", recoater)).with_overrides(
         {**TINY, **(roller if "roller" in recoater else {})}))
     lines = spread_script(setup).splitlines()
