@@ -3,12 +3,9 @@
 The scene's stopping.ke_threshold is used twice: it releases the dosed supply (the column
 settled, ``RecoaterPass.on_chunk`` / ``lammps_spread.pass_lines``) and it ends the run (the
 spread layer settled, ``Deposition.run`` / the second ``lammps.settle_lines``).  This script
-runs one pass of one engine with the two set apart, without a scene field:
-
-* YADE: the Deposition runs the scene with KE* < --ke-layer, its RecoaterPass the scene with
-  KE* < --ke-supply (the pass reads its own scene's stopping);
-* LAMMPS: the input is the scene's with --ke-supply, its layer-settle loop
-  (``spread_settle_loop``) written with --ke-layer.
+runs one pass of one engine with the two set apart by the scene's own fields:
+``supply.ke_threshold`` = --ke-supply releases the supply (``yadelib.spreading.supply_release``,
+the same rule in both engines) and ``fidelity.ke_threshold`` = --ke-layer ends the run.
 
     OMP_NUM_THREADS=1 nice -n 10 /usr/bin/python3 benchmarks/spread_ke_split.py --engine yade \
         --scene experiments/scenes/spread_small.toml --seed 1 --ke-supply 1e-3 --ke-layer 1e-4 --out results/ke_split/yade_s1_3_4
@@ -23,7 +20,6 @@ final KE*).  --summarise prints a markdown table, mean +- s.d. over the seeds of
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import glob
 import json
 import os
@@ -57,10 +53,10 @@ def layer_record(bed, scene, on_plate) -> dict:
 
 
 def split_scenes(args, needed=("ke_supply", "ke_layer", "out")):
-    """(base, supply scene, layer scene) of a split run from the command line ``args`` (scene,
-    seed, ke_supply, ke_layer): the scene at the seed, released at ``ke_supply``'s KE*, its layer
-    settled at ``ke_layer``'s; None (with the message on stderr) when an option of ``needed`` is
-    missing."""
+    """(base, split scene) of a split run from the command line ``args`` (scene, seed, ke_supply,
+    ke_layer): the scene at the seed, and that scene with its supply released at KE* <
+    ``ke_supply`` (``supply.ke_threshold``) and its layer settled at KE* < ``ke_layer``; None (with
+    the message on stderr) when an option of ``needed`` is missing."""
     from yadelib.config import load_scene
 
     for name in needed:
@@ -68,21 +64,19 @@ def split_scenes(args, needed=("ke_supply", "ke_layer", "out")):
             print(f"--{name.replace('_', '-')} is needed", file=sys.stderr)
             return None
     base = load_scene(args.scene).with_overrides({"seed": args.seed})
-    return (base, base.with_overrides({"fidelity.ke_threshold": args.ke_supply}),
-            base.with_overrides({"fidelity.ke_threshold": args.ke_layer}))
+    return base, base.with_overrides({"supply.ke_threshold": args.ke_supply, "fidelity.ke_threshold": args.ke_layer})
 
 
-def run_yade(scene_supply, scene_layer, out, prepare=None):
-    """One YADE pass releasing the supply at ``scene_supply``'s KE* and settling the layer at
-    ``scene_layer``'s; ``prepare(run, pass_)``, if given, is called before the run starts (the
-    release probe adds its recorder there).  Returns the split record."""
+def run_yade(scene, out, prepare=None):
+    """One YADE pass of the split ``scene`` (:func:`split_scenes`); ``prepare(run, pass_)``, if
+    given, is called before the run starts (the release probe adds its recorder there).  Returns
+    the split record."""
     from yadelib import threads
 
-    threads.set_before_import(scene_layer)
+    threads.set_before_import(scene)
     from yadelib.recoater import spreading_run
 
-    run, pass_ = spreading_run(scene_layer, out, vtk=False, progress=False)
-    pass_.scene = scene_supply  # the pass releases the supply by its own scene's stopping
+    run, pass_ = spreading_run(scene, out, vtk=False, progress=False)
     if prepare is not None:
         prepare(run, pass_)
     bed = run.run()
@@ -93,25 +87,18 @@ def run_yade(scene_supply, scene_layer, out, prepare=None):
     k = int(np.argmin(np.abs(times - t_rel))) if t_rel is not None else -1
     rec = {"release_time_s": t_rel, "release_ke_star": float(ke[k]) if t_rel is not None else None,
            "final_ke_star": float(ke[-1]), "end_time_s": float(times[-1]), "status": bed.status,
-           "check_interval_steps": int(round(scene_layer.stopping.check_interval / run.engine.O.dt))}
-    rec.update(supply_record(Bed.load(os.path.join(out, "supply.npz")), scene_layer))
-    rec.update(layer_record(bed, scene_layer, pass_.accounting(run)["particles_on_plate"]))
+           "check_interval_steps": int(round(scene.stopping.check_interval / run.engine.O.dt))}
+    rec.update(supply_record(Bed.load(os.path.join(out, "supply.npz")), scene))
+    rec.update(layer_record(bed, scene, pass_.accounting(run)["particles_on_plate"]))
     return rec
 
 
-def run_lammps(scene_supply, scene_layer, out):
-    from yadelib import lammps, lammps_spread
+def run_lammps(scene, out):
+    """One LAMMPS pass of the split ``scene``; the split record."""
+    from yadelib import lammps_spread
 
-    original = lammps.settle_lines
-
-    def settle_lines(setup, end, loop, finish):
-        if loop == "spread_settle_loop":  # the spread layer's settle: its own threshold
-            setup = dataclasses.replace(setup, scene=scene_layer)
-        return original(setup, end, loop, finish)
-
-    lammps.settle_lines = settle_lines
-    bed, supply, account = lammps_spread.spread_layer(scene_supply, out)
-    setup = lammps_spread.spread_setup(scene_supply)
+    bed, supply, account = lammps_spread.spread_layer(scene, out)
+    setup = lammps_spread.spread_setup(scene)
     hist = bed.history or {}
     times, ke = np.asarray(hist.get("time", [])), np.asarray(hist.get("ke_star", []))
     step = bed.provenance["extra"]["supply_settled_step"]
@@ -120,8 +107,8 @@ def run_lammps(scene_supply, scene_layer, out):
     rec = {"release_time_s": t_rel, "release_ke_star": float(ke[k]) if k >= 0 else None,
            "final_ke_star": float(ke[-1]) if len(ke) else None, "end_time_s": float(times[-1]) if len(times) else None,
            "status": bed.status, "check_interval_steps": setup.n_check}
-    rec.update(supply_record(supply, scene_supply))
-    rec.update(layer_record(bed, scene_layer, account["particles_on_plate"]))
+    rec.update(supply_record(supply, scene))
+    rec.update(layer_record(bed, scene, account["particles_on_plate"]))
     return rec
 
 
@@ -195,9 +182,9 @@ def main(argv=None):
     scenes = split_scenes(a, ("engine", "ke_supply", "ke_layer", "out"))
     if scenes is None:
         return 2
-    base, s_sup, s_lay = scenes
+    base, scene = scenes
     os.makedirs(a.out, exist_ok=True)
-    rec = (run_yade if a.engine == "yade" else run_lammps)(s_sup, s_lay, a.out)
+    rec = (run_yade if a.engine == "yade" else run_lammps)(scene, a.out)
     rec.update(engine=a.engine, seed=a.seed, ke_supply=a.ke_supply, ke_layer=a.ke_layer,
                box_length_y_m=base.box.length_y)
     atomic_write(os.path.join(a.out, "split.json"), json.dumps(rec, indent=2))

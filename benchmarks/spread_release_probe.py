@@ -169,7 +169,7 @@ def main(argv=None):
     scenes = split_scenes(a)
     if scenes is None:
         return 2
-    base, s_sup, s_lay = scenes
+    base, scene = scenes
     os.makedirs(a.out, exist_ok=True)
     recorders, loads = [], {}
 
@@ -179,7 +179,7 @@ def main(argv=None):
         run.stages.append(rec)
         start = pass_._start
 
-        def _start(r):
+        def _start(r, *release):
             loads["at"] = contact_loads(r, pass_)
             if a.reset_tool_contacts:
                 from yadelib import engine
@@ -187,13 +187,13 @@ def main(argv=None):
                 for b in pass_.tool_ids:
                     for i in list(engine.O.bodies[b].intrs()):
                         engine.O.interactions.erase(i.id1, i.id2)
-            start(r)
+            start(r, *release)
 
         pass_._start = _start
 
     out = {"engine": "yade", "seed": a.seed, "ke_supply": a.ke_supply, "ke_layer": a.ke_layer,
            "reset_tool_contacts": a.reset_tool_contacts, "box_length_y_m": base.box.length_y}
-    out.update(run_yade(s_sup, s_lay, a.out, prepare))
+    out.update(run_yade(scene, a.out, prepare))
     rec = recorders[0]
     fr = rec.frames
     np.savez_compressed(os.path.join(a.out, "probe.npz"), contacts=loads.get("at", np.zeros((0, 5))),
