@@ -55,10 +55,12 @@ def wrapped_contact_parameters(variant):
 
     original = lammps.contact_parameters
 
-    def parameters(scene, mat_i, mat_j=None, pair="granular_tsuji", speed=None, wall=None):
+    def parameters(scene, mat_i, mat_j=None, pair="granular_tsuji", speed=None, wall=None, wall_radius=0.0):
         plane = (variant == "plane" or (variant == "floor" and wall == "facet")
                  or (variant == "tool" and wall == "box"))
-        c = original(scene, mat_i, mat_j, pair, speed, wall=None if plane else wall)
+        # LAMMPS' own wall is not corrected for a roller's curvature either (wall_radius: the facet's)
+        c = original(scene, mat_i, mat_j, pair, speed, wall=None if plane else wall,
+                     wall_radius=0.0 if plane else wall_radius)
         if variant == "floor_rolling" and wall == "box":
             bare = original(scene, mat_i, mat_j, pair, speed, wall=None)
             c = dataclasses.replace(c, kn=bare.kn, kt=bare.kt)

@@ -59,10 +59,18 @@ TOOL_DIFFERENCES = """\
   plane. LAMMPS' walls (R* = R, cap mu_r R |F_n|) are given YADE's contacts: kn, kt times
   sqrt(R*/R), mu_r times R_mean / 2R, k_roll = krot / R_m^2 (`contact.YADE_WALL_RADII`,
   `tests/test_wall_contact.py`: R* within 1e-6, the rolling deceleration within 1e-3 in both).
-  What still differs: LAMMPS' wall rolling stiffness k_roll R^2 equals YADE's krot at the mean
-  radius R_m only (R^2 / R_m^2 elsewhere); and on a roller of radius Rc LAMMPS' exact cylinder
-  takes R Rc / (R + Rc) for R in its stiffness and its cap where YADE's flat facets take R (0.75-0.85
-  for the 100 um roller of `spread_small_roller`: not corrected, the roller not compared here).
+  On a roller of radius Rc LAMMPS' exact cylinder takes R_L = 2 R Rc / (R + 2 Rc) for R (its
+  `region cylinder` gives the granular wall rwall = 2 Rc) in its Hertz stiffness, pull-off, rolling
+  torque and cap, where YADE's flat facets take R: the roller's numbers are the flat facet's times
+  c = (R_m + 2 Rc) / (2 Rc) at the mean radius R_m (kn, kt times sqrt(c), mu_r and the surface
+  energy times c, k_roll times c^2; `contact.lammps_wall_curvature_factor`, `tests/test_roller_contact.py`:
+  R*, the cap and the rolling stiffness of a sphere of R_m within 1e-6 of YADE's facet). The dosing
+  column's walls are flat and keep the flat facet's numbers.
+  What still differs: LAMMPS' wall rolling stiffness k_roll R_L^2 equals YADE's krot at the mean
+  radius R_m only (R^2 / R_m^2 elsewhere on flat walls); on the roller R* and the cap are exact at
+  R_m only, c(R_m) / c(R) of YADE's elsewhere (`spread_small_roller`, Rc = 100 um, R_m = 25 um:
+  +3.4 % at R = 17.5 um, -3.2 % at 32.5 um, against 0.86-0.92 before the correction; the roller is not
+  compared here).
 * Collectors: both take out a sphere whose centre is past the plate's far edge or its back edge
   x = 0 at the first check after; LAMMPS starts them once every group is in (YADE from the start),
   since fix pour's top-up rounds count the spheres present.

@@ -152,7 +152,8 @@ wall body: ``Ig2_Box_Sphere_ScGeom`` (the floor, a walled box's sides) R and R,
 R* = R1 R2 / (R1 + R2) in kno = 4/3 E* sqrt(R*), kso = 4 G sqrt(R*) / (2 - nu) and the DMT
 adhesion 4 pi gamma R*, and the rolling cap eta (R1 + R2)/2 |F_n| (eta one number for every
 contact); ``yade_wall_radii``.  Hertz's sphere on a plane has R* = R; no parameter of these
-functors gives it (measured: ``yadelib.impact.yade_wall_contact``)."""
+functors gives it (measured: ``yadelib.impact.yade_wall_contact``).  A roller is flat facets in
+YADE too (R* = 2R/3 on a face), a curved wall in LAMMPS (``lammps_wall_curvature_factor``)."""
 
 
 def yade_wall_radii(kind: str) -> tuple:
@@ -164,6 +165,37 @@ def yade_wall_radii(kind: str) -> tuple:
     except KeyError:
         raise ValueError(f"wall kind must be one of {sorted(YADE_WALL_RADII)}, got {kind!r}") from None
     return a * b / (a + b), (a + b) / 2.0
+
+
+LAMMPS_CYLINDER_CURVATURE = 2.0
+"""rwall / Rc that LAMMPS gives the curved face of a ``region cylinder`` of radius Rc, ``side out``
+(``RegCylinder::surface_exterior``: ``crad = 2.0 * radius``, "radius of curvature for granular";
+its flat end caps and a ``block`` give 0).  ``fix wall/gran/region`` passes it as ``rwall`` to
+``FixWallGran::granular``/``hertz_history``, which take R_L = R rwall / (R + rwall) for the sphere's
+R (R for rwall = 0).  Measured on Debian 12's LAMMPS 29 Sep 2021 - Update 2 (a sphere resting on
+a 100 um cylinder: R_L / R = 2Rc / (R + 2Rc) to 6 digits, ``tests/test_roller_contact.py``);
+the 2 makes R_L the mean-curvature radius, 1/R_L = 1/R + 1/(2Rc), of a sphere on a cylinder."""
+
+
+def lammps_wall_effective_radius(radius: float, wall_radius: float = 0.0) -> float:
+    """R_L [m] that LAMMPS' granular wall takes for a sphere of ``radius`` [m] on a wall of
+    ``wall_radius`` [m]: a ``region cylinder ... side out`` of that radius (rwall = 2 Rc,
+    ``LAMMPS_CYLINDER_CURVATURE``), R_L = 2 R Rc / (R + 2 Rc); ``wall_radius`` 0: a flat wall (a
+    plane, a block, a cylinder's end cap), R_L = R."""
+    if wall_radius < 0 or not math.isfinite(wall_radius):
+        raise ValueError(f"wall_radius must be a finite number >= 0 [m] (0: a flat wall), got {wall_radius!r}")
+    if wall_radius == 0:
+        return radius
+    rwall = LAMMPS_CYLINDER_CURVATURE * wall_radius
+    return radius * rwall / (radius + rwall)
+
+
+def lammps_wall_curvature_factor(radius: float, wall_radius: float = 0.0) -> float:
+    """c = R / R_L = (R + 2 Rc) / (2 Rc) [-] (``lammps_wall_effective_radius``; 1 for a flat wall):
+    how much smaller LAMMPS' curved wall makes the effective radius of a sphere of ``radius`` [m]
+    than its flat wall does.  The LAMMPS roller's numbers are those of a flat wall times this c
+    at the powder's mean radius (``HertzMindlin.lammps_parameters(wall_radius=...)``)."""
+    return radius / lammps_wall_effective_radius(radius, wall_radius)
 
 
 WALL_RADIUS_FACTOR = yade_wall_radii("box")[0]

@@ -580,14 +580,14 @@ def lammps_wall_contact(scene, wall="floor", pair="granular_tsuji", speed=0.01, 
                         folder=None):
     """``yade_wall_contact`` in LAMMPS, with the walls' numbers of the scene's LAMMPS run
     (``lammps.lammps_setup``): the floor as ``fix wall/gran ... zplane`` with ``wall_coeffs``
-    (YADE's box), the tool as ``fix wall/gran/region`` on a block with ``tool_coeffs`` (YADE's
-    facets)."""
+    (YADE's box), the tool as ``fix wall/gran/region`` on a block with ``facet_coeffs`` (YADE's
+    facets; flat, as the blade's and a column's walls)."""
     from .lammps import lammps_setup
 
     comp, R, E_eff, m = _wall_probe(scene, wall)
     law = laws.of(scene)
     setup = lammps_setup(scene, pair, spreading=scene.recoater is not None)
-    coeffs = setup.wall_coeffs if wall == "floor" else setup.tool_coeffs
+    coeffs = setup.wall_coeffs if wall == "floor" else setup.facet_coeffs
     params = coeffs[scene.material_index(comp.material) + 1]
     style, _ = _lammps_pair_lines(scene, pair, "particle")
     wall_args = law.lammps_wall_args(pair, params)
@@ -613,3 +613,100 @@ def lammps_wall_contact(scene, wall="floor", pair="granular_tsuji", speed=0.01, 
     overlap = R - th["v_z"][rest]
     return {"r_eff": _r_eff_from_rest(overlap, m, scene.gravity, E_eff),
             "rolling_deceleration": _rolling_fit(th["Time"][rest + 1:], th["v_vy"][rest + 1:], speed)}
+
+
+def lammps_roller_contact(scene, radius=None, pair="granular_tsuji", flat_numbers=False, rest_steps=5000, folder=None):
+    """A sphere of ``radius`` [m] (None: R_m, the number-mean radius of the first component's
+    material, ``contact.material_mean_radius``) resting under gravity on top of the scene's roller
+    as LAMMPS has it: a ``region cylinder y`` of ``recoater.radius`` Rc, ``side out``, under ``fix
+    wall/gran/region`` with the roller's numbers (``LammpsSetup.tool_coeffs``, corrected for
+    LAMMPS' curvature at R_m; ``flat_numbers``: the flat facet's ``facet_coeffs``, as the roller
+    had before).  It starts touching the cylinder's top line and settles for ``rest_steps``.
+    Returns {"r_eff": R* [m] from the rest overlap (Hertz under m g with the true E*), "radius":
+    R [m], "expected": YADE's facet contact 2R/3 [m] (``contact.yade_wall_radii``)}: LAMMPS'
+    own R_L = 2 R Rc / (R + 2 Rc) (``contact.lammps_wall_effective_radius``) times f c."""
+    from .lammps import lammps_setup
+
+    if scene.recoater is None or scene.recoater.kind != "roller":
+        raise ValueError("lammps_roller_contact needs a scene whose recoater.kind is 'roller'")
+    comp = scene.powder.components[0]
+    R = contact.material_mean_radius(scene, comp.material) if radius is None else float(radius)
+    mat, wall_mat = scene.materials[comp.material], scene.wall_material
+    E_eff = contact.effective_modulus(mat.youngs_modulus, mat.poisson_ratio, wall_mat.youngs_modulus, wall_mat.poisson_ratio)
+    m = contact.sphere_mass(R, mat.density)
+    law = laws.of(scene)
+    setup = lammps_setup(scene, pair, spreading=True)
+    params = (setup.facet_coeffs if flat_numbers else setup.tool_coeffs)[scene.material_index(comp.material) + 1]
+    style, _ = _lammps_pair_lines(scene, pair, "particle")
+    Rc, dt = scene.recoater.radius, laws.scene_time_step(scene)
+    L = 2.0 * (Rc + 4.0 * R)
+    lines = ["units si", "atom_style sphere", "atom_modify map array", "comm_modify vel yes", "boundary p p f",
+             f"region box block {_g(-L)} {_g(L)} {_g(-L)} {_g(L)} {_g(-L)} {_g(L)} units box",
+             "create_box 1 box", *style,
+             f"region tool cylinder y 0 {_g(-Rc)} {_g(Rc)} {_g(-L)} {_g(L)} side out units box",
+             f"fix wall all wall/gran/region {law.lammps_wall_args(pair, params)} region tool",
+             f"create_atoms 1 single 0 0 {_g(R)} units box", f"set atom * diameter {_g(2 * R)}",
+             f"set atom * density {_g(mat.density)}", f"fix gravity all gravity {_g(scene.gravity)} vector 0 0 -1",
+             "fix integrate all nve/sphere", f"neighbor {_g(0.2 * R)} bin", "neigh_modify delay 0 every 1 check yes",
+             f"timestep {_g(dt)}", "variable z equal z[1]",
+             "thermo_style custom step time v_z", "thermo_modify format float %.17g", f"thermo {_g(rest_steps)}",
+             f"run {_g(rest_steps)}"]
+    th = _lammps_run(lines, folder)
+    overlap = R - th["v_z"][-1]
+    return {"r_eff": _r_eff_from_rest(overlap, m, scene.gravity, E_eff), "radius": R,
+            "expected": contact.yade_wall_radii("facet")[0] * R}
+
+
+def lammps_roller_rolling_cap(scene, radius=None, pair="granular_tsuji", flat_numbers=False, spin_steps=3000,
+                              folder=None):
+    """The rolling cap of a sphere of ``radius`` [m] (None: R_m, as ``lammps_roller_contact``) on
+    the scene's LAMMPS roller (a ``region cylinder y`` of ``recoater.radius`` under ``fix
+    wall/gran/region`` with ``tool_coeffs``, or ``facet_coeffs`` with ``flat_numbers``): the sphere
+    is held on the cylinder's top line at the rest overlap of YADE's facet contact under its weight
+    (no gravity) and spun about y in place by ``fix move rotate``, with the wall's friction set to 0
+    so that the only torque is the rolling one; its spring reaches the cap within a third of
+    ``spin_steps``.  Returns {"cap": |M| / (|F_n| R) [-] measured at the end (M the torque about y,
+    F_n the wall's force along z), "expected": YADE's (mu_r / 2) R_mean / R = 3 mu_r / 4 of a facet
+    (``contact.yade_wall_radii``), "radius": R [m], "rolling_stiffness": M / theta [N m/rad] while
+    below the cap, "expected_rolling_stiffness": YADE's krot (``rolling_stiffness`` of the law)}."""
+    import dataclasses
+
+    from .lammps import lammps_setup
+
+    if scene.recoater is None or scene.recoater.kind != "roller":
+        raise ValueError("lammps_roller_rolling_cap needs a scene whose recoater.kind is 'roller'")
+    comp = scene.powder.components[0]
+    R = contact.material_mean_radius(scene, comp.material) if radius is None else float(radius)
+    mat, wall_mat = scene.materials[comp.material], scene.wall_material
+    E_eff = contact.effective_modulus(mat.youngs_modulus, mat.poisson_ratio, wall_mat.youngs_modulus, wall_mat.poisson_ratio)
+    f, g = contact.yade_wall_radii("facet")
+    weight = contact.sphere_mass(R, mat.density) * scene.gravity
+    overlap = (weight / (4.0 / 3.0 * E_eff * math.sqrt(f * R))) ** (2.0 / 3.0)
+    law = laws.of(scene)
+    setup = lammps_setup(scene, pair, spreading=True)
+    params = (setup.facet_coeffs if flat_numbers else setup.tool_coeffs)[scene.material_index(comp.material) + 1]
+    params = dataclasses.replace(params, friction=0.0)
+    style, _ = _lammps_pair_lines(scene, pair, "particle")
+    Rc, dt = scene.recoater.radius, laws.scene_time_step(scene)
+    r_l = contact.lammps_wall_effective_radius(R, Rc)
+    xi_cap = params.rolling_friction * weight / params.rolling_stiffness  # LAMMPS' rolling displacement at the cap
+    omega = 3.0 * xi_cap / (r_l * dt * spin_steps)
+    L = 2.0 * (Rc + 4.0 * R)
+    lines = ["units si", "atom_style sphere", "atom_modify map array", "comm_modify vel yes", "boundary p p f",
+             f"region box block {_g(-L)} {_g(L)} {_g(-L)} {_g(L)} {_g(-L)} {_g(L)} units box",
+             "create_box 1 box", *style,
+             f"region tool cylinder y 0 {_g(-Rc)} {_g(Rc)} {_g(-L)} {_g(L)} side out units box",
+             f"fix wall all wall/gran/region {law.lammps_wall_args(pair, params)} region tool",
+             f"create_atoms 1 single 0 0 {_g(R - overlap)} units box", f"set atom * diameter {_g(2 * R)}",
+             f"set atom * density {_g(mat.density)}",
+             f"fix spin all move rotate 0 0 {_g(R - overlap)} 0 1 0 {_g(2.0 * math.pi / omega)}",
+             f"neighbor {_g(0.2 * R)} bin", "neigh_modify delay 0 every 1 check yes", f"timestep {_g(dt)}",
+             "compute tq all property/atom tqy", "variable fz equal fz[1]", "variable tqy equal c_tq[1]",
+             "thermo_style custom step time v_fz v_tqy", "thermo_modify format float %.17g",
+             f"thermo {_g(spin_steps // 10)}", f"run {_g(spin_steps)}"]
+    th = _lammps_run(lines, folder)
+    first = int(np.searchsorted(th["Step"], spin_steps // 10))  # still below the cap (a third of the run)
+    return {"cap": abs(th["v_tqy"][-1]) / (abs(th["v_fz"][-1]) * R), "radius": R,
+            "expected": scene.contact.law_fields.get("rolling_friction", 0.0) / 2.0 * g,
+            "rolling_stiffness": abs(th["v_tqy"][first]) / (omega * th["Step"][first] * dt),
+            "expected_rolling_stiffness": law.rolling_stiffness(scene) if hasattr(law, "rolling_stiffness") else None}

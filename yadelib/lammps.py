@@ -162,12 +162,14 @@ class LammpsError(RuntimeError):
 
 
 def contact_parameters(scene: Scene, mat_i: str, mat_j: str = None, pair: str = "granular_tsuji",
-                       speed: float = None, wall: str = None):
+                       speed: float = None, wall: str = None, wall_radius: float = 0.0):
     """The LAMMPS parameters of materials ``mat_i``-``mat_j`` (``mat_j=None``: a particle of
     ``mat_i`` against the wall, whose material is ``box.wall_material``) in the LAMMPS form
     ``pair`` of the scene's law (``ContactLaw.lammps_parameters``).  ``wall``: the YADE wall body
-    ("box", "facet") whose contact the wall's numbers express (None: a plane, R* = R)."""
-    return laws.of(scene).lammps_parameters(scene, mat_i, mat_j, pair, speed, wall=wall)
+    ("box", "facet") whose contact the wall's numbers express (None: a plane, R* = R);
+    ``wall_radius`` [m]: the radius of the LAMMPS wall's curved face (a roller's ``region
+    cylinder``, corrected at the mean radius: ``contact.lammps_wall_curvature_factor``; 0: flat)."""
+    return laws.of(scene).lammps_parameters(scene, mat_i, mat_j, pair, speed, wall=wall, wall_radius=wall_radius)
 
 
 @dataclass(frozen=True)
@@ -201,7 +203,9 @@ class LammpsSetup:
     ke_scale: float
     pair_coeffs: dict                 # (type_i, type_j) -> the law's parameters (lammps_parameters)
     wall_coeffs: dict                 # type -> the law's parameters against the floor (YADE's box)
-    tool_coeffs: dict                 # type -> ... against a tool or a column's wall (YADE's facets)
+    tool_coeffs: dict                 # type -> ... against the recoater's tool (YADE's facets; a roller's
+                                      #   cylinder corrected for LAMMPS' curvature at the mean radius)
+    facet_coeffs: dict                # type -> ... against a flat wall YADE builds of facets (a column's wall)
     insertion_box: tuple              # (x0, x1, y0, y1, z0, z1)
     n_slabs: int = 1                  # horizontal slabs of the insertion volume, one fix pour each
     n_settle: int = 0                 # steps from the last insertion to the settling cap (0: none)
@@ -292,11 +296,19 @@ def lammps_setup(scene: Scene, pair: str = "granular_tsuji", insertion_velocity:
     pair_coeffs = {(i + 1, j + 1): contact_parameters(scene, a, names[j], pair)
                    for i, a in enumerate(names) for j in range(i, len(names))}
     # the walls express YADE's contacts with its wall bodies (contact.YADE_WALL_RADII): the floor and a
-    # walled box's sides are boxes there, a recoater's tool and a dosing column's walls facets
+    # walled box's sides are boxes there, a recoater's tool and a dosing column's walls facets.  A
+    # roller's LAMMPS cylinder takes R 2Rc / (R + 2Rc) for R where YADE's flat facets take R: its
+    # numbers are corrected at the mean radius (contact.lammps_wall_curvature_factor); the column's
+    # walls and a blade are flat blocks and keep the flat facet's numbers
     wall_coeffs = {scene.material_index(n) + 1: contact_parameters(scene, n, None, pair, wall="box")
                    for n in powder_materials}
-    tool_coeffs = {scene.material_index(n) + 1: contact_parameters(scene, n, None, pair, wall="facet")
-                   for n in powder_materials}
+    facet_coeffs = {scene.material_index(n) + 1: contact_parameters(scene, n, None, pair, wall="facet")
+                    for n in powder_materials}
+    tool_coeffs = facet_coeffs
+    if scene.recoater is not None and scene.recoater.kind == "roller":
+        tool_coeffs = {scene.material_index(n) + 1: contact_parameters(scene, n, None, pair, wall="facet",
+                                                                       wall_radius=scene.recoater.radius)
+                       for n in powder_materials}
 
     # fix pour keeps centres inside its region: inset it by r_max where spheres must stay inside
     # (walled box, sub-rectangle), as YADE keeps each sphere one radius inside
@@ -313,6 +325,7 @@ def lammps_setup(scene: Scene, pair: str = "granular_tsuji", insertion_velocity:
                        skin=contact.verlet_distance(scene), n_particles=n_total, groups=groups, n_interval=n_interval,
                        n_check=n_check, n_max=n_max, ke_scale=contact.ke_star_scale(scene),
                        pair_coeffs=pair_coeffs, wall_coeffs=wall_coeffs, tool_coeffs=tool_coeffs,
+                       facet_coeffs=facet_coeffs,
                        insertion_box=insertion_box,
                        n_slabs=n_slabs, materials_in_powder=powder_materials)
 
@@ -839,7 +852,9 @@ def read_run(setup: LammpsSetup, folder, result: dict, *, dump: str = DUMP_NAME,
             "run_folder": os.path.abspath(folder), "input": INPUT_NAME, "fidelity": fidelity.record(scene),
             "contact": {f"{i}-{j}": vars(c) for (i, j), c in setup.pair_coeffs.items()}
             | {f"{t}-wall": vars(c) for t, c in setup.wall_coeffs.items()}
-            | ({f"{t}-tool": vars(c) for t, c in setup.tool_coeffs.items()} if scene.recoater is not None else {}),
+            | ({f"{t}-tool": vars(c) for t, c in setup.tool_coeffs.items()} if scene.recoater is not None else {})
+            | ({f"{t}-column": vars(c) for t, c in setup.facet_coeffs.items()}
+               if scene.recoater is not None and scene.supply.kind == "column" else {}),
             **(extra or {}),
         })
     return bed_of_dump(setup, cols, "settled" if settled else "not settled", provenance, history)

@@ -47,9 +47,16 @@ The tools in LAMMPS and how they differ from YADE's (``yadelib.recoater``):
   chords lie within (d_min/2)^2 / 8R of the circle.
 * both: the tool's region spans y in [-Ly, 2Ly] (LAMMPS' regions do not wrap; the tool only has
   to cover the periodic width of the owned spheres).  Tool-sphere and column-wall contacts have
-  the numbers of YADE's facet contact (``LammpsSetup.tool_coeffs``: R* = 2R/3, the rolling cap
-  (3/4) mu_r R |F_n|), LAMMPS' region giving R* = R at a flat face; on the roller's cylinder
-  LAMMPS takes R Rc / (R + Rc) for R, where YADE's flat facets take R (not corrected).
+  the numbers of YADE's facet contact (R* = 2R/3, the rolling cap (3/4) mu_r R |F_n|), LAMMPS'
+  region giving R* = R at a flat face: the blade and the column's walls ``LammpsSetup.facet_coeffs``.
+  On the roller's cylinder LAMMPS takes R_L = 2 R Rc / (R + 2 Rc) for R (``region cylinder``
+  gives rwall = 2 Rc, ``contact.LAMMPS_CYLINDER_CURVATURE``) in its Hertz stiffness, DMT pull-off,
+  rolling displacement, torque and cap, where YADE's flat facets take R: the roller's numbers
+  (``LammpsSetup.tool_coeffs``) are the flat facet's times c = (R_m + 2 Rc) / (2 Rc) at the mean
+  radius R_m (kn, kt times sqrt(c); mu_r, the surface energy times c; k_roll times c^2;
+  ``contact.lammps_wall_curvature_factor``), exact at R_m only: elsewhere R* and the cap are
+  c(R_m) / c(R) of YADE's (spread_small_roller, Rc = 100 um, R_m = 25 um, c = 1.125: +3.4 % at
+  R = 17.5 um, -3.2 % at 32.5 um; before the correction -8 % to -14 %, ``tests/test_roller_contact.py``).
 * the tool's work on the particles is not summed here (YADE's run counts it in its energy
   invariant); LAMMPS checks no energy invariant.
 * collectors: both remove a sphere at the first check after its centre passed an edge; LAMMPS'
@@ -67,7 +74,7 @@ import re
 
 import numpy as np
 
-from . import lammps, laws, spreading
+from . import contact, lammps, laws, spreading
 from .config import ConfigError, Scene
 from .lammps import _g
 
@@ -118,16 +125,17 @@ def _tool_region(scene: Scene) -> str:
             f"side out units box{motion}{rotate}")
 
 
-def _wall_fixes(setup: lammps.LammpsSetup, name: str, region: str) -> list:
-    """``fix wall/gran/region`` of the tool or a column's wall: YADE builds both of facets, so the
-    numbers are the facet contact's (``setup.tool_coeffs``)."""
+def _wall_fixes(setup: lammps.LammpsSetup, name: str, region: str, coeffs: dict) -> list:
+    """``fix wall/gran/region`` of the tool or a column's wall, one per sphere type of ``coeffs``:
+    YADE builds both of facets, so the numbers are the facet contact's (``setup.tool_coeffs`` for
+    the tool, a roller's corrected for its curvature; ``setup.facet_coeffs`` for the flat column walls)."""
     law = laws.of(setup.scene)
     return [f"fix             {name}{_g(t)} m{_g(t)} wall/gran/region {law.lammps_wall_args(setup.pair, c)} region {region}"
-            for t, c in setup.tool_coeffs.items()]
+            for t, c in coeffs.items()]
 
 
 def _unfix(setup: lammps.LammpsSetup, name: str) -> list:
-    return [f"unfix           {name}{_g(t)}" for t in setup.tool_coeffs]
+    return [f"unfix           {name}{_g(t)}" for t in setup.facet_coeffs]
 
 
 def tool_lines(setup: lammps.LammpsSetup) -> list:
@@ -142,13 +150,13 @@ def tool_lines(setup: lammps.LammpsSetup) -> list:
          "variable        tool_dx equal 0    # the tool's travel [m], 0 until the traverse"]
     if s.recoater.kind == "roller" and s.recoater.angular_speed > 0:
         L.append("variable        tool_theta equal 0    # the roller's turn [rad], 0 until the traverse")
-    L += [_tool_region(s)] + _wall_fixes(setup, "tool", TOOL)
+    L += [_tool_region(s)] + _wall_fixes(setup, "tool", TOOL, setup.tool_coeffs)
     if s.supply.kind == "column":
         (a, b), height = spreading.column_walls(s)
         for k, (x0, x1) in enumerate((a, b)):
             L.append(f"region          column{_g(k + 1)} block {_g(x0)} {_g(x1)} {_g(-s.box.length_y)} "
                      f"{_g(2 * s.box.length_y)} 0 {_g(height)} side out units box    # the dosing column's wall")
-            L += _wall_fixes(setup, f"column{_g(k + 1)}_", f"column{_g(k + 1)}")
+            L += _wall_fixes(setup, f"column{_g(k + 1)}_", f"column{_g(k + 1)}", setup.facet_coeffs)
     return L
 
 
@@ -240,8 +248,13 @@ def tool_record(setup: lammps.LammpsSetup) -> dict:
     tool = setup.scene.recoater
     form = ("region block, side out, sharp edges" if tool.kind == "blade" else
             "region cylinder y, side out, exact circle, rotate v_theta about -y")
-    return {"lammps_tool": form, "fix": "wall/gran/region", "traverse_steps": traverse_steps(setup),
-            "tool_y_span_m": [-setup.scene.box.length_y, 2 * setup.scene.box.length_y]}
+    record = {"lammps_tool": form, "fix": "wall/gran/region", "traverse_steps": traverse_steps(setup),
+              "tool_y_span_m": [-setup.scene.box.length_y, 2 * setup.scene.box.length_y]}
+    if tool.kind == "roller":  # the correction of the tool's numbers for LAMMPS' curvature (lammps_setup)
+        record["lammps_curvature_factor"] = {
+            n: contact.lammps_wall_curvature_factor(contact.material_mean_radius(setup.scene, n), tool.radius)
+            for n in setup.materials_in_powder}
+    return record
 
 
 def largest_overlaps(setup: lammps.LammpsSetup, folder) -> dict:

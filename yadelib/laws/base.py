@@ -91,8 +91,10 @@ class ContactLaw:
         """Problems of running ``scene`` as LAMMPS ``form``, as in ``check``."""
         return []
 
-    def lammps_parameters(self, scene, mat_i: str, mat_j, form: str, speed=None):
-        """The LAMMPS numbers of a pair of materials (``mat_j`` None: against the wall)."""
+    def lammps_parameters(self, scene, mat_i: str, mat_j, form: str, speed=None, wall=None, wall_radius=0.0):
+        """The LAMMPS numbers of a pair of materials (``mat_j`` None: against the wall; ``wall``
+        the YADE wall body whose contact they express, ``wall_radius`` [m] the radius of a curved
+        LAMMPS wall, 0: flat; ``hertz_mindlin.HertzMindlin.lammps_parameters``)."""
         raise NotImplementedError
 
     def lammps_pair_commands(self, form: str, setup) -> list:

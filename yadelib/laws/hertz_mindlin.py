@@ -137,6 +137,15 @@ def hertz_history_restitution(gamma_n, kn, r_eff, m_eff, speed) -> float:
     return contact.damped_hertz_restitution(hertz_history_b(gamma_n, kn, r_eff, m_eff, speed), 0.5, False)
 
 
+def _curved_wall_radius(mat_j, wall, wall_radius) -> float:
+    """``wall_radius`` [m] of ``lammps_parameters``, checked: a curved LAMMPS wall is a wall
+    (``mat_j`` None) expressing one of YADE's wall bodies (``wall``)."""
+    if wall_radius and (mat_j is not None or wall is None):
+        raise ValueError(f"wall_radius {wall_radius!r} is the radius of a curved wall: it needs mat_j=None and a wall "
+                         f"body (got mat_j={mat_j!r}, wall={wall!r})")
+    return wall_radius
+
+
 @dataclass(frozen=True)
 class ContactParameters:
     """LAMMPS numbers of one contact (type pair or type-wall), SI.
@@ -212,7 +221,8 @@ class HertzMindlin(ContactLaw):
                                      f"polynomial's alpha(0) = {lammps_tsuji_alpha(0.0)} is the most it damps)"))
         return problems
 
-    def lammps_parameters(self, scene, mat_i, mat_j=None, form="granular_tsuji", speed=None, wall=None):
+    def lammps_parameters(self, scene, mat_i, mat_j=None, form="granular_tsuji", speed=None, wall=None,
+                          wall_radius=0.0):
         """``ContactParameters`` of materials ``mat_i``-``mat_j`` (``mat_j`` None: a particle of
         ``mat_i`` against the wall, whose material is ``box.wall_material``; LAMMPS' wall is a
         sphere-plane contact, R_e = R, m* = m).  ``speed`` for the hertz_history calibration
@@ -222,16 +232,28 @@ class HertzMindlin(ContactLaw):
         express YADE's contact with that wall body (``contact.yade_wall_radii``: R* = f R): kn and
         kt times sqrt(f), so that LAMMPS' kn sqrt(R delta) delta is YADE's 4/3 E* sqrt(f R)
         delta^1.5 (and the tangential stiffness, the Tsuji dashpot sqrt(m* k) and so the
-        restitution follow)."""
+        restitution follow).
+
+        ``wall_radius`` [m] (0: a flat LAMMPS wall) is the radius Rc of the LAMMPS wall's curved
+        face, a ``region cylinder ... side out`` (the roller), where LAMMPS takes R_L = R / c for R
+        (``contact.lammps_wall_curvature_factor``: c = (R + 2 Rc) / (2 Rc)): kn and kt get a further
+        sqrt(c), c at R_m, the number-mean radius of ``mat_i``'s particles
+        (``contact.material_mean_radius``), so the contact is YADE's at R_m only (hertz_history:
+        gamma_n is calibrated on R_m / c, the R its dashpot sqrt(R_L delta) takes)."""
+        wall_radius = _curved_wall_radius(mat_j, wall, wall_radius)
         a = scene.materials[mat_i]
         b = scene.materials[mat_j if mat_j is not None else scene.box.wall_material]
         E = contact.effective_modulus(a.youngs_modulus, a.poisson_ratio, b.youngs_modulus, b.poisson_ratio)
         G = contact.effective_shear_modulus(a.youngs_modulus, a.poisson_ratio, b.youngs_modulus, b.poisson_ratio)
         e, mu = contact.pair_restitution(a, b), contact.pair_friction(a, b)
         kn, kt = 4.0 / 3.0 * E, 8.0 * G
+        c = 1.0  # the curved LAMMPS wall's R / R_L at the mean radius
         if mat_j is None and wall is not None:
             s = math.sqrt(contact.yade_wall_radii(wall)[0])
             kn, kt = s * kn, s * kt
+        if wall_radius:
+            c = contact.lammps_wall_curvature_factor(contact.material_mean_radius(scene, mat_i), wall_radius)
+            kn, kt = math.sqrt(c) * kn, math.sqrt(c) * kt
         xgammat = math.sqrt(4.0 * G / E)
         if form == "granular_tsuji":
             return ContactParameters(kn=kn, kt=kt, restitution=e, friction=mu, xgammat=xgammat,
@@ -242,7 +264,7 @@ class HertzMindlin(ContactLaw):
         ri = contact.material_mean_radius(scene, mat_i)
         mi = contact.sphere_mass(ri, a.density)
         if mat_j is None:
-            r_eff, m_eff = ri, mi
+            r_eff, m_eff = ri / c, mi
         else:
             rj = contact.material_mean_radius(scene, mat_j)
             r_eff, m_eff = contact.effective_radius(ri, rj), contact.effective_mass(mi, contact.sphere_mass(rj, b.density))

@@ -59,7 +59,8 @@ from scipy.optimize import brentq
 
 from .. import contact
 from .base import LawField, non_negative_number
-from .hertz_mindlin import HertzMindlin, lammps_tsuji_alpha, tsuji_damping_ratio, tsuji_input_restitution
+from .hertz_mindlin import (HertzMindlin, _curved_wall_radius, lammps_tsuji_alpha, tsuji_damping_ratio,
+                            tsuji_input_restitution)
 
 
 # --------------------------------------------------------------------------- the physics
@@ -246,7 +247,8 @@ class HertzMindlinDmt(HertzMindlin):
                                      "use pair='granular_dmt'"))
         return problems
 
-    def lammps_parameters(self, scene, mat_i, mat_j=None, form="granular_dmt", speed=None, wall=None):
+    def lammps_parameters(self, scene, mat_i, mat_j=None, form="granular_dmt", speed=None, wall=None,
+                          wall_radius=0.0):
         """``DmtParameters`` of materials ``mat_i``-``mat_j`` (``mat_j`` None: against the wall,
         LAMMPS' sphere-plane contact, R* = R).
 
@@ -256,9 +258,22 @@ class HertzMindlinDmt(HertzMindlin):
         (``HertzMindlin.lammps_parameters``), the surface energy times f (pull-off 4 pi gamma f R),
         mu_r times g / 2 (box: mu_r / 2, facet: 3 mu_r / 4; LAMMPS' cap is mu_r R |F_n|) and
         k_roll = krot / R_m^2, R_m the mean radius of the first component (LAMMPS' wall torque is
-        k_roll R^2 theta, YADE's krot theta: equal at R_m)."""
+        k_roll R^2 theta, YADE's krot theta: equal at R_m).
+
+        ``wall_radius`` [m] (0: a flat LAMMPS wall) is the radius Rc of the LAMMPS wall's curved
+        face, a ``region cylinder ... side out`` (the roller), where LAMMPS' ``FixWallGran::granular``
+        takes R_L = R / c for R (``contact.lammps_wall_curvature_factor``: c = (R + 2 Rc) / (2 Rc)) in
+        everything it scales by the radius: the Hertz force and its tangent stiffness kn sqrt(R_L
+        delta) (the Tsuji dashpot and Mindlin's kt sqrt(R_L delta) follow), the DMT pull-off 4 pi
+        gamma R_L, the rolling displacement R_L dtheta and the rolling torque R_L k_roll xi, capped at
+        mu_r R_L |F_n|.  So on top of the flat facet's numbers: kn and kt times sqrt(c), the surface
+        energy and mu_r times c, c at R_m, the number-mean radius of ``mat_i``'s particles
+        (``contact.material_mean_radius``), and k_roll = krot / R_L(R_ref)^2 at the rolling
+        stiffness' reference radius R_ref (``rolling_stiffness_r_eff``, the first component's
+        mean radius): the contact is YADE's facet contact at R_m only."""
         if form not in self.lammps_forms:
             raise ValueError(f"pair must be one of {self.lammps_forms}, got {form!r}")
+        wall_radius = _curved_wall_radius(mat_j, wall, wall_radius)
         a = scene.materials[mat_i]
         b = scene.materials[mat_j if mat_j is not None else scene.box.wall_material]
         E = contact.effective_modulus(a.youngs_modulus, a.poisson_ratio, b.youngs_modulus, b.poisson_ratio)
@@ -269,7 +284,11 @@ class HertzMindlinDmt(HertzMindlin):
         if mat_j is None and wall is not None:
             f, g = contact.yade_wall_radii(wall)
             mu_r_factor = g / 2.0
-            r_ref = 2.0 * r_ref  # R* of LAMMPS' wall is R: the mean particle's radius
+            # R* of LAMMPS' wall is R_L: the mean particle's radius on a flat wall, less on a curved one
+            r_ref = contact.lammps_wall_effective_radius(2.0 * r_ref, wall_radius)
+        if wall_radius:
+            c = contact.lammps_wall_curvature_factor(contact.material_mean_radius(scene, mat_i), wall_radius)
+            f, mu_r_factor = c * f, c * mu_r_factor
         s = math.sqrt(f)
         return DmtParameters(
             kn=s * 4.0 / 3.0 * E, kt=s * 8.0 * G, restitution=e, friction=contact.pair_friction(a, b),
