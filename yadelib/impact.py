@@ -615,6 +615,50 @@ def lammps_wall_contact(scene, wall="floor", pair="granular_tsuji", speed=0.01, 
             "rolling_deceleration": _rolling_fit(th["Time"][rest + 1:], th["v_vy"][rest + 1:], speed)}
 
 
+@dataclass(frozen=True)
+class _RollerProbe:
+    """What both LAMMPS roller probes start from: the sphere's radius [m] and material, E* [Pa]
+    against the wall material, the law, the roller's tool numbers (or the flat facet's), the time
+    step [s] and the half side [m] of the probe's box."""
+
+    radius: float
+    material: object
+    E_eff: float
+    law: object
+    params: object
+    dt: float
+    half_box: float
+
+
+def _roller_probe(scene, radius, pair, flat_numbers, name) -> _RollerProbe:
+    from .lammps import lammps_setup
+
+    if scene.recoater is None or scene.recoater.kind != "roller":
+        raise ValueError(f"{name} needs a scene whose recoater.kind is 'roller'")
+    comp = scene.powder.components[0]
+    R = contact.material_mean_radius(scene, comp.material) if radius is None else float(radius)
+    mat, wall_mat = scene.materials[comp.material], scene.wall_material
+    setup = lammps_setup(scene, pair, spreading=True)
+    return _RollerProbe(
+        radius=R, material=mat, law=laws.of(scene), dt=laws.scene_time_step(scene),
+        E_eff=contact.effective_modulus(mat.youngs_modulus, mat.poisson_ratio, wall_mat.youngs_modulus, wall_mat.poisson_ratio),
+        params=(setup.facet_coeffs if flat_numbers else setup.tool_coeffs)[scene.material_index(comp.material) + 1],
+        half_box=2.0 * (scene.recoater.radius + 4.0 * R))
+
+
+def _roller_probe_lines(p: _RollerProbe, scene, pair, params) -> list:
+    """The LAMMPS lines of a roller probe's box, pair style and the roller (a ``region cylinder y``
+    of ``recoater.radius`` whose top line is z = 0, ``side out``, under ``fix wall/gran/region``
+    with ``params``)."""
+    style, _ = _lammps_pair_lines(scene, pair, "particle")
+    L, Rc = p.half_box, scene.recoater.radius
+    return ["units si", "atom_style sphere", "atom_modify map array", "comm_modify vel yes", "boundary p p f",
+            f"region box block {_g(-L)} {_g(L)} {_g(-L)} {_g(L)} {_g(-L)} {_g(L)} units box",
+            "create_box 1 box", *style,
+            f"region tool cylinder y 0 {_g(-Rc)} {_g(Rc)} {_g(-L)} {_g(L)} side out units box",
+            f"fix wall all wall/gran/region {p.law.lammps_wall_args(pair, params)} region tool"]
+
+
 def lammps_roller_contact(scene, radius=None, pair="granular_tsuji", flat_numbers=False, rest_steps=5000, folder=None):
     """A sphere of ``radius`` [m] (None: R_m, the number-mean radius of the first component's
     material, ``contact.material_mean_radius``) resting under gravity on top of the scene's roller
@@ -625,26 +669,10 @@ def lammps_roller_contact(scene, radius=None, pair="granular_tsuji", flat_number
     Returns {"r_eff": R* [m] from the rest overlap (Hertz under m g with the true E*), "radius":
     R [m], "expected": YADE's facet contact 2R/3 [m] (``contact.yade_wall_radii``)}: LAMMPS'
     own R_L = 2 R Rc / (R + 2 Rc) (``contact.lammps_wall_effective_radius``) times f c."""
-    from .lammps import lammps_setup
-
-    if scene.recoater is None or scene.recoater.kind != "roller":
-        raise ValueError("lammps_roller_contact needs a scene whose recoater.kind is 'roller'")
-    comp = scene.powder.components[0]
-    R = contact.material_mean_radius(scene, comp.material) if radius is None else float(radius)
-    mat, wall_mat = scene.materials[comp.material], scene.wall_material
-    E_eff = contact.effective_modulus(mat.youngs_modulus, mat.poisson_ratio, wall_mat.youngs_modulus, wall_mat.poisson_ratio)
+    p = _roller_probe(scene, radius, pair, flat_numbers, "lammps_roller_contact")
+    R, mat, dt = p.radius, p.material, p.dt
     m = contact.sphere_mass(R, mat.density)
-    law = laws.of(scene)
-    setup = lammps_setup(scene, pair, spreading=True)
-    params = (setup.facet_coeffs if flat_numbers else setup.tool_coeffs)[scene.material_index(comp.material) + 1]
-    style, _ = _lammps_pair_lines(scene, pair, "particle")
-    Rc, dt = scene.recoater.radius, laws.scene_time_step(scene)
-    L = 2.0 * (Rc + 4.0 * R)
-    lines = ["units si", "atom_style sphere", "atom_modify map array", "comm_modify vel yes", "boundary p p f",
-             f"region box block {_g(-L)} {_g(L)} {_g(-L)} {_g(L)} {_g(-L)} {_g(L)} units box",
-             "create_box 1 box", *style,
-             f"region tool cylinder y 0 {_g(-Rc)} {_g(Rc)} {_g(-L)} {_g(L)} side out units box",
-             f"fix wall all wall/gran/region {law.lammps_wall_args(pair, params)} region tool",
+    lines = _roller_probe_lines(p, scene, pair, p.params) + [
              f"create_atoms 1 single 0 0 {_g(R)} units box", f"set atom * diameter {_g(2 * R)}",
              f"set atom * density {_g(mat.density)}", f"fix gravity all gravity {_g(scene.gravity)} vector 0 0 -1",
              "fix integrate all nve/sphere", f"neighbor {_g(0.2 * R)} bin", "neigh_modify delay 0 every 1 check yes",
@@ -653,7 +681,7 @@ def lammps_roller_contact(scene, radius=None, pair="granular_tsuji", flat_number
              f"run {_g(rest_steps)}"]
     th = _lammps_run(lines, folder)
     overlap = R - th["v_z"][-1]
-    return {"r_eff": _r_eff_from_rest(overlap, m, scene.gravity, E_eff), "radius": R,
+    return {"r_eff": _r_eff_from_rest(overlap, m, scene.gravity, p.E_eff), "radius": R,
             "expected": contact.yade_wall_radii("facet")[0] * R}
 
 
@@ -671,32 +699,16 @@ def lammps_roller_rolling_cap(scene, radius=None, pair="granular_tsuji", flat_nu
     below the cap, "expected_rolling_stiffness": YADE's krot (``rolling_stiffness`` of the law)}."""
     import dataclasses
 
-    from .lammps import lammps_setup
-
-    if scene.recoater is None or scene.recoater.kind != "roller":
-        raise ValueError("lammps_roller_rolling_cap needs a scene whose recoater.kind is 'roller'")
-    comp = scene.powder.components[0]
-    R = contact.material_mean_radius(scene, comp.material) if radius is None else float(radius)
-    mat, wall_mat = scene.materials[comp.material], scene.wall_material
-    E_eff = contact.effective_modulus(mat.youngs_modulus, mat.poisson_ratio, wall_mat.youngs_modulus, wall_mat.poisson_ratio)
+    p = _roller_probe(scene, radius, pair, flat_numbers, "lammps_roller_rolling_cap")
+    R, mat, dt, law = p.radius, p.material, p.dt, p.law
     f, g = contact.yade_wall_radii("facet")
     weight = contact.sphere_mass(R, mat.density) * scene.gravity
-    overlap = (weight / (4.0 / 3.0 * E_eff * math.sqrt(f * R))) ** (2.0 / 3.0)
-    law = laws.of(scene)
-    setup = lammps_setup(scene, pair, spreading=True)
-    params = (setup.facet_coeffs if flat_numbers else setup.tool_coeffs)[scene.material_index(comp.material) + 1]
-    params = dataclasses.replace(params, friction=0.0)
-    style, _ = _lammps_pair_lines(scene, pair, "particle")
-    Rc, dt = scene.recoater.radius, laws.scene_time_step(scene)
-    r_l = contact.lammps_wall_effective_radius(R, Rc)
+    overlap = (weight / (4.0 / 3.0 * p.E_eff * math.sqrt(f * R))) ** (2.0 / 3.0)
+    params = dataclasses.replace(p.params, friction=0.0)
+    r_l = contact.lammps_wall_effective_radius(R, scene.recoater.radius)
     xi_cap = params.rolling_friction * weight / params.rolling_stiffness  # LAMMPS' rolling displacement at the cap
     omega = 3.0 * xi_cap / (r_l * dt * spin_steps)
-    L = 2.0 * (Rc + 4.0 * R)
-    lines = ["units si", "atom_style sphere", "atom_modify map array", "comm_modify vel yes", "boundary p p f",
-             f"region box block {_g(-L)} {_g(L)} {_g(-L)} {_g(L)} {_g(-L)} {_g(L)} units box",
-             "create_box 1 box", *style,
-             f"region tool cylinder y 0 {_g(-Rc)} {_g(Rc)} {_g(-L)} {_g(L)} side out units box",
-             f"fix wall all wall/gran/region {law.lammps_wall_args(pair, params)} region tool",
+    lines = _roller_probe_lines(p, scene, pair, params) + [
              f"create_atoms 1 single 0 0 {_g(R - overlap)} units box", f"set atom * diameter {_g(2 * R)}",
              f"set atom * density {_g(mat.density)}",
              f"fix spin all move rotate 0 0 {_g(R - overlap)} 0 1 0 {_g(2.0 * math.pi / omega)}",
