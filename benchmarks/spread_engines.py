@@ -32,7 +32,7 @@ from analysis.compare import layer_comparison, layer_comparison_figure, layer_co
 from analysis.pages import write_png  # noqa: E402
 from yadelib.bed import Bed  # noqa: E402
 from yadelib.config import ConfigError, load_scene  # noqa: E402
-from yadelib.fileio import atomic_write  # noqa: E402
+from yadelib.fileio import atomic_write, write_report_page  # noqa: E402
 
 ENGINES = {"yade": "experiments/spread.py", "lammps": "experiments/lammps_spread.py"}
 TOOL_DIFFERENCES = """\
@@ -227,7 +227,7 @@ def main(argv=None):
     report = os.path.join(HERE, args.report)
     os.makedirs(report, exist_ok=True)
     write_png(os.path.join(report, "lammps_comparison.png"), layer_comparison_figure(comp))
-    atomic_write(os.path.join(report, "lammps_comparison.md"), report_markdown(command, scene, comp, records, missing))
+    write_report_page(os.path.join(report, "lammps_comparison.md"), report_markdown(command, scene, comp, records, missing))
     atomic_write(os.path.join(report, "lammps_comparison.json"),
                  json.dumps({"command": command, "scene": scene.name, "comparison": comp, "runs": records,
                              "missing": missing}, indent=1, default=str) + "\n")

@@ -118,3 +118,18 @@ def test_a_deposition_refuses_its_output_folder_before_building_anything(tmp_pat
     f.write_text("x")
     with pytest.raises(OutputFolderError, match=r"out_dir: .* is a file"):
         Deposition(load_scene(SMALL), str(f), progress=False)
+
+
+def test_a_report_page_made_again_keeps_what_was_written_by_hand_below_its_marker(tmp_path):
+    from yadelib.fileio import WRITTEN_BY_HAND, write_report_page
+
+    page = tmp_path / "report.md"
+    write_report_page(page, "# table\n| a | 1 |\n")
+    assert page.read_text() == "# table\n| a | 1 |\n"  # a page without the marker is simply written
+    page.write_text(page.read_text() + f"\n{WRITTEN_BY_HAND}\n\n## Findings\nthe engines agree\n")
+    write_report_page(page, "# table\n| a | 2 |\n")
+    text = page.read_text()
+    assert text.startswith("# table\n| a | 2 |\n") and "| a | 1 |" not in text
+    assert text.endswith(f"{WRITTEN_BY_HAND}\n\n## Findings\nthe engines agree\n") and text.count(WRITTEN_BY_HAND) == 1
+    write_report_page(page, "# table\n| a | 3 |\n")  # made a third time: the findings once, still
+    assert page.read_text().count("## Findings") == 1 and "| a | 3 |" in page.read_text()

@@ -24,6 +24,25 @@ def atomic_write(path, data):
             os.remove(tmp)
 
 
+WRITTEN_BY_HAND = "<!-- written by hand from here on: kept when the page above is made again -->"
+"""The line after which a generated report page holds text written by hand (``write_report_page``)."""
+
+
+def write_report_page(path, generated: str) -> None:
+    """Write the generated page ``generated`` to ``path`` (atomically), keeping what the page
+    already there holds from its ``WRITTEN_BY_HAND`` line on: a report's hand-written findings
+    survive the benchmark that makes the page again."""
+    path = os.fspath(path)
+    kept = ""
+    if os.path.exists(path):
+        with open(path, encoding="utf-8") as fh:
+            old = fh.read()
+        k = old.find(WRITTEN_BY_HAND)
+        if k >= 0:
+            kept = "\n" + old[k:]
+    atomic_write(path, generated.rstrip("\n") + "\n" + kept if kept else generated)
+
+
 class OutputFolderError(Exception):
     """An output folder that cannot be used (the message names the path and why)."""
 
