@@ -11,13 +11,19 @@ deposition's order (``yadelib.locality.sweep_order``), and handed to YADE either
   (``yadelib.deposition.YADE_RESORT_FRACTION``), or
 * ``--mode chunk``: ``--chunk`` spheres per step (chunks below that threshold are
   insertion-sorted into the collider's lists instead of re-sorted), or
-* ``--mode deposition`` (the code after): the whole group in one step, its re-sort swept along
-  the lateral axis ``yadelib.deposition.lateral_sweep_axis`` picks (``engine.step_sweeping_along``),
+* ``--mode deposition`` (the code after): the whole group in one step, its collider run as
+  ``yadelib.deposition.resort_plan`` decides: a re-sort swept along the lateral axis
+  ``lateral_sweep_axis`` picks, or YADE's re-sort along z, each by a fresh collider
+  (``engine.step_sweeping_along``, ``engine.renew_collider``); ``--collider yade`` makes those
+  re-sorts as the code before the fresh collider did (``doSort`` on the collider in place, or
+  YADE's own re-sort), whose next collider runs carry the bounds YADE's re-sort leaves with
+  wrong periods through the whole bound list,
 
 then stepped until every sphere is in and ``--after`` more steps.  Reported, per phase: CPU
 seconds of the process (``time.process_time``; the machine is shared, wall time is not the
 figure), steps, ``InsertionSortCollider.numReinit`` (YADE's count of full re-sorts) and the
-interactions.  The CPU of the insertion is that of the steps from the first sphere added
+interactions; ``--trace``: the CPU of each collider run in the ``--after`` steps (a step whose
+``numAction`` went up) and the interactions, real and all, after it.  The CPU of the insertion is that of the steps from the first sphere added
 until ``--after`` steps after the last, less the same number of steps at the bed's own cost.
 
 One process per point, one thread, nice:
@@ -98,6 +104,9 @@ def main(argv=None):
     ap.add_argument("--mode", choices=["at_once", "chunk", "deposition"], default="deposition")
     ap.add_argument("--chunk", type=int, default=100, help="--mode chunk: spheres per step")
     ap.add_argument("--after", type=int, default=5, help="steps after the last sphere is in")
+    ap.add_argument("--collider", choices=["fresh", "yade"], default="fresh",
+                    help="--mode deposition: re-sorts by a fresh collider (the suite), or by the one in place (before)")
+    ap.add_argument("--trace", action="store_true", help="print the CPU of each collider run in the --after steps")
     ap.add_argument("--json", default=None, help="append the point as one JSON line to this file")
     ap.add_argument("--pairs", default=None, help="save the interactions (id1, id2) after the last insertion step (.npy)")
     ap.add_argument("--decisions", default=None, metavar="SCENE",
@@ -110,6 +119,14 @@ def main(argv=None):
     from yadelib.config import load_scene
 
     scene = load_scene(SCENE)
+    if a.collider == "yade":  # the re-sort by the collider in place: doSort, as before engine.renew_collider
+        from yadelib import engine as _engine
+
+        def in_place():
+            c = _engine.collider()
+            c.doSort = True
+            return c
+        _engine.renew_collider = in_place
     rng = np.random.default_rng(1)
     pos, rad = fcc_bed(scene, a.bed, rng)
     from yadelib import deposition, engine, insertion, locality, psd
@@ -119,7 +136,7 @@ def main(argv=None):
     names = [scene.powder.components[0].material] * len(rad)
     ys.add_spheres(pos, rad, names)
     coll = [e for e in O.engines if e.label == "collider"][0]
-    out = {"bed": a.bed, "group": a.group, "mode": a.mode, "bed_top_m": float((pos[:, 2] + rad).max())}
+    out = {"bed": a.bed, "group": a.group, "mode": a.mode, "collider": a.collider, "bed_top_m": float((pos[:, 2] + rad).max())}
 
     def phase(name, steps):
         c0, w0, r0, it0 = time.process_time(), time.time(), coll.numReinit, O.iter
@@ -153,7 +170,7 @@ def main(argv=None):
         axis = None
         if a.mode == "deposition":  # yadelib.deposition's rule, as Deposition.insert_group and run apply it
             p, _, _, r, _ = ys.sphere_arrays()
-            axis, force, tests = deposition.lateral_sweep_axis(scene, p, r, size, before)
+            axis, force, tests = deposition.resort_plan(scene, p, r, size, before)
             out["tests_sweep_xyz_insertion_sort"] = tests
             out["resort_asked_for"] = force
         if axis is None:
@@ -163,7 +180,22 @@ def main(argv=None):
             out["floor_interactions_restored"] = engine.step_sweeping_along(axis, force, ys.wall_ids, ys.sphere_ids)
     if a.pairs:
         np.save(a.pairs, np.array(sorted((i.id1, i.id2) for i in O.interactions.all(False)), int).reshape(-1, 2))
-    O.run(a.after, True)
+    if a.trace:
+        runs, overhead = [], 0.0  # overhead: the trace's own counting, left out of the CPU
+        for _ in range(a.after):
+            t0, n0 = time.process_time(), engine.collider().numAction
+            O.run(1, True)
+            if engine.collider().numAction != n0:
+                t1 = time.process_time()
+                runs.append({"step": O.iter - it0, "cpu_s": round(t1 - t0, 4),
+                             "interactions": len(O.interactions), "real": sum(1 for i in O.interactions if i.isReal)})
+                print("collider run", json.dumps(runs[-1]), flush=True)
+                overhead += time.process_time() - t1
+        out["collider_runs_after"] = runs
+        c0 += overhead
+    else:
+        O.run(a.after, True)
+    coll = engine.collider()  # a fresh one after a re-sort the suite made
     out["insertion"] = {"cpu_s": time.process_time() - c0, "wall_s": time.time() - w0, "steps": O.iter - it0,
                         "reinit": coll.numReinit - r0, "interactions": len(O.interactions)}
     print("insertion", json.dumps(out["insertion"]), flush=True)

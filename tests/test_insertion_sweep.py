@@ -17,6 +17,12 @@ go along x or y instead.  Checked here:
 * the floor's interactions, which a lateral sweep misses (the floor is wider than the cell),
   are restored: without that step spheres resting near the floor have none, with it they all
   have one and none falls through.
+* a re-sort the suite makes (engine.step_sweeping_along, a fresh collider) leaves every bound
+  in YADE's lists at its body's bound (coordinate + period x cell length), along z and sideways,
+  and so do the collider runs after it; a re-sort by the collider in place (YADE's own, or
+  ``doSort``) does not: the bounds that held a period other than 0 (spheres on the floor, whose
+  lower bound is below z = 0; the floor) come out whole periods off, and the next collider runs
+  carry them through the list (reports/scale/insertion.md).
 
 Units SI.  A few seconds of YADE each.
 """
@@ -133,10 +139,12 @@ def _deposit(tmp_path, lateral, group, monkeypatch):
 @pytest.mark.parametrize("group", [1500, 40])
 def test_a_lateral_re_sort_makes_the_same_interactions_and_the_same_bed(tmp_path, monkeypatch, group):
     run, bed, calls, pairs, c, on_floor = _deposit(tmp_path / "x", True, group, monkeypatch)
+    calls = list(calls)  # the second run's spy calls through the first's
     reinit, sort_axis = c.numReinit, c.sortAxis
     run_z, bed_z, calls_z, pairs_z, c_z, on_floor_z = _deposit(tmp_path / "z", False, group, monkeypatch)
     asked = group == 40  # below YADE's 20 %: the re-sort is asked for
-    assert calls == [(calls[0][0], asked)] and calls[0][0] in (0, 1) and calls_z == []  # swept sideways, once
+    assert calls == [(calls[0][0], asked)] and calls[0][0] in (0, 1)  # swept sideways, once
+    assert calls_z == ([] if asked else [(2, False)])  # along z: YADE's own re-sort, by a fresh collider
     assert sort_axis == c_z.sortAxis == 2  # and the sort axis back on z
     assert reinit == c_z.numReinit + asked  # YADE's own re-sorts, and the one asked for
     new = bed.particle_ids[bed.particle_ids >= 10000]
@@ -173,3 +181,53 @@ def test_the_floor_interactions_a_lateral_sweep_misses_are_restored():
     assert results[False][1] < len(ids) // 2  # the lateral sweep alone misses most floor pairs
     assert results[True][0] > 0 and results[True][1] == len(ids)  # restored: every sphere has its floor
     assert results[True][2] > -0.05 * 50e-6  # and none sank into the floor (overlap < 5 % of d)
+
+
+def _bound_offsets(c, O):
+    """For each axis, the largest |coordinate + period x cell length - the body's bound| [m] over
+    the collider's bound lists (``InsertionSortCollider.dumpBounds``: (coordinate, id, period), the
+    id negated for a lower bound)."""
+    worst = []
+    for axis, entries in enumerate(c.dumpBounds()):
+        size, off = O.cell.size[axis], 0.0
+        for coord, sid, period in entries:
+            b = O.bodies[abs(sid)].bound
+            # a negated id marks a lower bound; body 0 (the floor) cannot be told apart: either
+            true = [b.min[axis], b.max[axis]] if sid == 0 else [b.min[axis] if sid < 0 else b.max[axis]]
+            off = max(off, min(abs(coord + period * size - t) for t in true))
+        worst.append(off)
+    return worst
+
+
+@pytest.mark.yade
+@pytest.mark.parametrize("axis", [2, 1])
+def test_a_re_sort_leaves_every_bound_in_its_period(axis):
+    from yadelib import engine
+
+    O = engine.O
+    worst = {}
+    for fresh in (True, False):
+        O.reset()
+        scene = _wide_scene()
+        ys = engine.YadeScene(scene)
+        layer = _floor_layer(ys, scene)  # on the floor: lower bounds below z = 0, period -1 along z
+        O.run(1, True)  # the first sort (every period 0 before it: right)
+        assert max(_bound_offsets(engine.collider(), O)) < 1e-12
+        grid = np.stack(np.meshgrid(np.arange(6), np.arange(6), indexing="ij"), -1).reshape(-1, 2) * 400e-6 + 300e-6
+        group = ys.add_spheres(np.column_stack([grid, np.full(len(grid), 400e-6)]), np.full(len(grid), 25e-6),
+                               [scene.material_names[0]] * len(grid))  # 72 new bounds of 524: below 20 %
+        if fresh:  # the suite's re-sort, asked for
+            engine.step_sweeping_along(axis, True, ys.wall_ids, layer + group)
+        else:  # the same re-sort by the collider in place
+            c = engine.collider()
+            c.sortAxis, c.doSort = axis, True
+            O.run(1, True)
+            c.sortAxis = engine.SORT_AXIS
+        after_sort = _bound_offsets(engine.collider(), O)
+        runs = engine.collider().numAction
+        O.run(600, True)  # the group falls 4 um
+        assert engine.collider().numAction >= runs + 2  # the collider ran again, at least twice
+        worst[fresh] = (after_sort, _bound_offsets(engine.collider(), O))
+    assert max(worst[True][0]) < 1e-12 and max(worst[True][1]) < 1e-12  # each bound where its body's is
+    L = min(O.cell.size)
+    assert worst[False][0][2] > 0.5 * L  # YADE's re-sort in place: some bounds whole periods off along z

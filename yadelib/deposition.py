@@ -101,8 +101,8 @@ def lateral_sweep_axis(scene, positions, radii, n_new: int, n_bodies_before: int
     ``n_bodies_before`` bodies (``positions`` (n, 3) [m], ``radii`` (n,) [m] of every sphere, the
     new ones last): ``axis`` the lateral axis (0 or 1) along which it should re-sort from scratch,
     or None to leave the collider as it is; ``force`` whether that re-sort must be asked for
-    (``InsertionSortCollider.doSort``: YADE would insertion-sort the new bounds instead,
-    :func:`yade_resorts`); ``tests`` the counted pair tests: those of a sweep along x, y, z
+    (YADE would insertion-sort the new bounds instead, :func:`yade_resorts`; a fresh collider,
+    ``engine.renew_collider``, re-sorts); ``tests`` the counted pair tests: those of a sweep along x, y, z
     (:func:`locality.sweep_tests`) and, last, those of the insertion sort
     (:func:`locality.insertion_sort_tests` over the three axes), each sphere's bound taken as its
     radius plus the Verlet distance.  A lateral axis only in a periodic box without a recoater
@@ -125,6 +125,20 @@ def lateral_sweep_axis(scene, positions, radii, n_new: int, n_bodies_before: int
         return None, False, tests
     return axis, not resorts, tests
 
+
+
+def resort_plan(scene, positions, radii, n_new: int, n_bodies_before: int):
+    """(axis, force, tests) of the collider run after ``n_new`` spheres were appended, as the
+    deposition takes it (arguments as :func:`lateral_sweep_axis`): the lateral axis that rule
+    picks; or, where it applies (``tests`` not None: a periodic box without a recoater) but
+    keeps z and YADE re-sorts anyway (:func:`yade_resorts`), (SORT_AXIS = 2, False, tests): the
+    same re-sort along z, made by a fresh collider (``engine.step_sweeping_along``,
+    ``engine.renew_collider``), because YADE's own leaves the periods of the bounds wrong and
+    its next runs carry those bounds through the whole list; else (None, False, tests)."""
+    axis, force, tests = lateral_sweep_axis(scene, positions, radii, n_new, n_bodies_before)
+    if axis is None and tests is not None and yade_resorts(n_bodies_before, n_new):
+        return 2, False, tests
+    return axis, force, tests
 
 # What a run costs, for the estimate made before it starts (``estimate_run``):
 # memory: 8.0e3 B per sphere measured in YADE 2023.02a (Hertz-Mindlin, 12800 spheres of a
@@ -478,13 +492,15 @@ class Deposition:
         """(axis, force) of the collider run after ``n_new`` spheres were appended (``positions``
         (n, 3) [m], ``radii`` (n,) [m] of every sphere, the new ones last), or None to leave it
         as it is (:func:`lateral_sweep_axis`; never with stages, whose tools may be wider than
-        the cell, nor on several processes)."""
+        the cell, nor on several processes), or (SORT_AXIS, False) for YADE's own re-sort along z
+        made by a fresh collider (:func:`resort_plan`)."""
         if self.distributed or self.stages:
             return None
-        axis, force, tests = lateral_sweep_axis(self.scene, positions, radii, n_new,
-                                                len(self.engine.O.bodies) - n_new)
+        axis, force, tests = resort_plan(self.scene, positions, radii, n_new, len(self.engine.O.bodies) - n_new)
         if axis is None:
             return None
+        if axis == self.engine.SORT_AXIS:
+            return axis, force
         what = "re-sort asked for" if force else "re-sort"
         self.log(f"[{self.scene.name}] collider {what} after {n_new} new spheres, swept along "
                  f"{'xy'[axis]}: {tests[axis]:.3g} pair tests instead of "

@@ -321,11 +321,47 @@ def collider():
     return next(e for e in O.engines if e.label == "collider")
 
 
+def renew_collider():
+    """Put a fresh InsertionSortCollider with the present one's attributes (its bound functors,
+    Verlet distance, sort axis, label, counters ``numReinit`` and ``numAction``) in its place in
+    ``O.engines`` and return it; its next run re-sorts from scratch (its bound lists are empty).
+
+    Why, in a periodic cell: YADE 2023.02a's re-sort does not record the periods of the bounds
+    right.  In ``InsertionSortCollider::action`` (pkg/common/InsertionSortCollider.cpp, lines
+    435-439 at yade commit f0f116f4, the file's last change before 2023.02a) every bound's
+    coordinate is first shifted by the period it holds, ``coord = bound - cellDim * period``,
+    and then, only when re-sorting, wrapped with ``cellWrap(coord, 0, cellDim, period)``, which
+    overwrites ``period`` with the wrap count of the already shifted coordinate: the period
+    relative to the old one, not the absolute one.  Every bound that held a period other than 0
+    (a sphere's lower bound below the floor's top at z = 0, a bound across x or y = 0 or L, the
+    floor's ±FLOOR_PERIODS) comes out of the re-sort with period 0 (or ±1) while it lies that
+    many periods away.  At the collider's next runs each such bound is placed whole periods off,
+    and ``insertionSortPeri`` carries it through the whole list, with a pair test
+    (``handleBoundInversionPeri``) at every upper bound it passes.  Measured
+    (benchmarks/insertion_collider.py ``--trace``, reports/scale/insertion.md): on a 6000-sphere
+    lattice bed with a group of 1000, the two collider runs after a re-sort took 2 s of CPU each
+    against 0.01 s after an insertion sort; the interactions made were the same.  A fresh
+    collider holds no periods (all 0, as at a run's first step or after ``O.load``), so its
+    first sort records the absolute ones and the runs after it cost what they cost after an
+    insertion sort."""
+    old = collider()
+    attrs = old.dict()
+    attrs.pop("newton", None)  # found again at the first run
+    attrs["doSort"] = False  # an empty collider re-sorts anyway
+    new = InsertionSortCollider()
+    new.updateAttrs(attrs)
+    O.engines = [new if e.label == old.label else e for e in O.engines]
+    return collider()
+
+
 def step_sweeping_along(axis: int, force: bool, wall_ids, sphere_ids) -> int:
-    """One time step whose collider run sweeps along ``axis`` if it re-sorts from scratch
-    (``InsertionSortCollider.sortAxis``, set back to SORT_AXIS afterwards; ``force``: the re-sort
-    asked for, ``InsertionSortCollider.doSort``), then the walls' interactions such a sweep may
-    miss restored; returns how many were restored.
+    """One time step whose collider run re-sorts from scratch along ``axis``
+    (``InsertionSortCollider.sortAxis``, set back to SORT_AXIS afterwards), with a fresh collider
+    (:func:`renew_collider`: a re-sort of YADE's own leaves the periods of the bounds wrong and
+    the collider runs after it cost as much again); ``force``: whether YADE would have
+    insertion-sorted instead (the re-sort is then asked for; a fresh collider re-sorts either
+    way).  Along x or y, the walls' interactions such a sweep may miss are restored afterwards;
+    returns how many were restored (0 along z).
 
     Along x or y, a body wider than the periodic cell (the floor, FLOOR_PERIODS periods each
     way) has its two bounds wrapped to arbitrary places, so the sweep pairs it with nearly
@@ -336,14 +372,14 @@ def step_sweeping_along(axis: int, force: bool, wall_ids, sphere_ids) -> int:
     as the collider makes it, a virtual interaction (``utils.createInteraction(..,
     virtualI=True)``; the collider gives a body wider than the cell the period 0, as here);
     the interaction loop then makes it real on contact."""
-    c = collider()
+    c = renew_collider()
     c.sortAxis = int(axis)
-    if force:
-        c.doSort = True
     try:
         O.run(1, True)
     finally:
-        c.sortAxis = SORT_AXIS
+        collider().sortAxis = SORT_AXIS
+    if int(axis) == SORT_AXIS:
+        return 0
     restored = 0
     for w in wall_ids:
         wb = O.bodies[int(w)].bound
