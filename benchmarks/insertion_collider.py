@@ -23,8 +23,9 @@ then stepped until every sphere is in and ``--after`` more steps.  Reported, per
 seconds of the process (``time.process_time``; the machine is shared, wall time is not the
 figure), steps, ``InsertionSortCollider.numReinit`` (YADE's count of full re-sorts) and the
 interactions; ``--trace``: the CPU of each collider run in the ``--after`` steps (a step whose
-``numAction`` went up) and the interactions, real and all, after it.  The CPU of the insertion is that of the steps from the first sphere added
-until ``--after`` steps after the last, less the same number of steps at the bed's own cost.
+``numAction`` went up) and the interactions, real and all, after it.  The CPU of the insertion
+is that of the steps from the first sphere added until ``--after`` steps after the last, less
+the same number of steps at the bed's own cost.
 
 One process per point, one thread, nice:
 
@@ -32,7 +33,13 @@ One process per point, one thread, nice:
     OMP_NUM_THREADS=1 nice -n 10 /usr/bin/python3 benchmarks/insertion_collider.py --bed 50000 --group 12800 --mode deposition
     OMP_NUM_THREADS=1 nice -n 10 /usr/bin/python3 benchmarks/insertion_collider.py --bed 50000 --group 12800 --mode chunk --chunk 1000
 
-(each about 2 min of one core; ``--json F`` appends the point to F), and the decisions the
+(each about 2 min of one core; ``--json F`` appends the point to F); the collider runs after a
+re-sort, by the collider in place (before) and by a fresh one (now), about 20 s each:
+
+    OMP_NUM_THREADS=1 nice -n 10 /usr/bin/python3 benchmarks/insertion_collider.py --bed 6000 --group 1000 --after 300 --trace --mode deposition --collider yade
+    OMP_NUM_THREADS=1 nice -n 10 /usr/bin/python3 benchmarks/insertion_collider.py --bed 6000 --group 1000 --after 300 --trace --mode deposition --collider fresh
+
+and the decisions the
 deposition takes on a scene (the reference: z kept at all seven insertions, about 6 min):
 
     OMP_NUM_THREADS=1 nice -n 10 /usr/bin/python3 benchmarks/insertion_collider.py --decisions experiments/scenes/reference.toml --until 0.0845
