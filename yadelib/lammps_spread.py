@@ -194,15 +194,12 @@ def pass_lines(setup: lammps.LammpsSetup) -> list:
     not_settled = "\"print 'YADELIB_SUPPLY_NOT_SETTLED step=$(step)'\" \"jump SELF spread_end\""
     L = ["if \"${all_in} == 0\" then \"jump SELF spread_end\"    # a short insertion",
          f"if \"$(step) >= {_g(setup.n_max)}\" then {not_settled}    # stopping.max_time"]
+    L.append("variable        capped equal 0")
     if cap > 0:  # ${n_end} is supply.max_settle_time after the last insertion (lammps_setup): released there
-        L += ["variable        capped equal 0",
-              "if \"$(step) >= ${n_end}\" then \"variable capped equal 1\"    # supply.max_settle_time",
-              f"if \"${{capped}} == 0 && $(v_ke_star) >= {thr}\" then {not_settled}"]
-    else:
-        if setup.n_settle:
-            L.append(f"if \"$(step) >= ${{n_end}}\" then {not_settled}    # stopping.max_settle_time")
-        L += ["variable        capped equal 0",
-              f"if \"$(v_ke_star) >= {thr}\" then {not_settled}"]
+        L.append("if \"$(step) >= ${n_end}\" then \"variable capped equal 1\"    # supply.max_settle_time")
+    elif setup.n_settle:
+        L.append(f"if \"$(step) >= ${{n_end}}\" then {not_settled}    # stopping.max_settle_time")
+    L.append(f"if \"${{capped}} == 0 && $(v_ke_star) >= {thr}\" then {not_settled}")
     L += [lammps.dump_line(SUPPLY_DUMP),
           "print           \"YADELIB_SUPPLY step=$(step) atoms=$(count(all)) far=$(v_far) back=$(v_back) "
           "capped=${capped} ke_star=$(v_ke_star)\""]
