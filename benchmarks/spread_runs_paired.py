@@ -18,6 +18,9 @@ import sys
 
 import numpy as np
 
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from analysis.statistics import seed_statistics  # noqa: E402
+
 QUANTITIES = (("layer_packing_fraction", "layer φ", 1.0, "{:+.4f}"), ("coverage", "coverage", 1.0, "{:+.4f}"),
               ("mass_per_area", "mass per area [g/m²]", 1e3, "{:+.2f}"), ("surface_rq", "Rq [µm]", 1e6, "{:+.2f}"))
 
@@ -37,15 +40,14 @@ def layer_values(spec: str, seeds) -> dict:
 
 
 def table(a: dict, b: dict, names=("A", "B")) -> str:
-    n = len(next(iter(a.values())))
+    """The markdown table: each set's ``seed_statistics``, the paired difference's and the
+    unpaired s.e. sqrt(sem_A^2 + sem_B^2)."""
     lines = [f"| quantity | {names[0]} | {names[1]} | {names[1]} − {names[0]}, paired (s.e.) | unpaired s.e. |",
              "|---|---|---|---|---|"]
     for q, label, _, fmt in QUANTITIES:
-        d = b[q] - a[q]
-        se_unpaired = math.sqrt(a[q].var(ddof=1) / n + b[q].var(ddof=1) / n)
-        lines.append(f"| {label} | {a[q].mean():.4g} ± {a[q].std(ddof=1):.2g} | {b[q].mean():.4g} ± {b[q].std(ddof=1):.2g} | "
-                     f"{fmt.format(d.mean())} ± {abs(d.std(ddof=1)):.2g} ({d.std(ddof=1) / math.sqrt(n):.2g}) | "
-                     f"{se_unpaired:.2g} |")
+        sa, sb, sd = seed_statistics(a[q]), seed_statistics(b[q]), seed_statistics(b[q] - a[q])
+        lines.append(f"| {label} | {sa.mean:.4g} ± {sa.sd:.2g} | {sb.mean:.4g} ± {sb.sd:.2g} | "
+                     f"{fmt.format(sd.mean)} ± {sd.sd:.2g} ({sd.sem:.2g}) | {math.hypot(sa.sem, sb.sem):.2g} |")
     return "\n".join(lines)
 
 
