@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from yadelib.bed import sphere_kinetic_energy
+
 from .spreading import LAYER_QUANTITIES, layer_metrics
 from .studies import Measures
 
@@ -84,11 +86,26 @@ def layer_numbers(bed, *, plate_height, gap, x_range) -> dict:
     numbers.update(pass_numbers(bed))
     v = np.asarray(bed.velocities, float).reshape(-1, 3)
     numbers["max_particle_speed"] = float(np.max(np.linalg.norm(v, axis=1))) if len(v) else 0.0
-    w = bed.angular_velocities
-    if w is not None:
-        w = np.asarray(w, float).reshape(-1, 3)
-        numbers["max_vertical_spin"] = float(np.max(np.abs(w[:, 2]))) if len(w) else 0.0
+    if bed.angular_velocities is not None:
+        numbers["max_vertical_spin"] = max_vertical_spin(bed.angular_velocities)
     return numbers
+
+
+def max_vertical_spin(angular_velocities) -> float:
+    """The largest |omega_z| [rad/s] of (N, 3) angular velocities [rad/s]; 0 for none."""
+    w = np.asarray(angular_velocities, float).reshape(-1, 3)
+    return float(np.max(np.abs(w[:, 2]))) if len(w) else 0.0
+
+
+def vertical_spin_numbers(bed) -> dict:
+    """Of a bed's kinetic energy, the share in spin about the vertical (``ke_spin_z_share``:
+    sum 1/5 m r^2 w_z^2 / KE; nan at rest), and ``max_vertical_spin`` [rad/s]: what holds KE* at
+    its floor when the spheres are otherwise at rest (no twisting resistance in the law)."""
+    rho = np.array([bed.scene["materials"][name]["density"] for name in bed.material_names])[bed.material_ids]
+    m, r, w = 4.0 / 3.0 * np.pi * bed.radii ** 3 * rho, bed.radii, bed.angular_velocities
+    ke = sphere_kinetic_energy(m, r, bed.velocities, w)
+    spin = 0.2 * float(np.sum(m * r ** 2 * w[:, 2] ** 2))
+    return {"ke_spin_z_share": spin / ke if ke > 0 else float("nan"), "max_vertical_spin": max_vertical_spin(w)}
 
 
 def spread_measures(window) -> Measures:

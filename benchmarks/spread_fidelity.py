@@ -96,20 +96,11 @@ def describe(scene) -> str:
 
 
 def spin_numbers(folder) -> dict:
-    """Of the spread layer's final kinetic energy, the share in spin about the vertical
-    (``ke_spin_z_share``: sum 1/5 m r^2 w_z^2 / KE), and the largest |w_z| [rad/s]: what holds KE* at
-    its floor when the spheres are otherwise at rest."""
-    import numpy as np
+    """``analysis.spread_studies.vertical_spin_numbers`` of the spread layer in ``folder``."""
+    from analysis.spread_studies import vertical_spin_numbers
+    from yadelib.bed import Bed
 
-    from yadelib.bed import Bed, sphere_kinetic_energy
-
-    bed = Bed.load(os.path.join(folder, "bed.npz"))
-    rho = np.array([bed.scene["materials"][name]["density"] for name in bed.material_names])[bed.material_ids]
-    m, r, w = 4.0 / 3.0 * np.pi * bed.radii ** 3 * rho, bed.radii, bed.angular_velocities
-    ke = sphere_kinetic_energy(m, r, bed.velocities, w)
-    spin = 0.2 * float(np.sum(m * r ** 2 * w[:, 2] ** 2))
-    return {"ke_spin_z_share": spin / ke if ke > 0 else float("nan"),
-            "max_vertical_spin": float(np.max(np.abs(w[:, 2]))) if len(w) else 0.0}
+    return vertical_spin_numbers(Bed.load(os.path.join(folder, "bed.npz")))
 
 
 def paired(records, setting, key, relative=False, against=AGAINST):

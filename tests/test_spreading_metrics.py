@@ -229,3 +229,20 @@ def test_the_layer_page_holds_every_metric_its_definition_and_the_figures(tmp_pa
     (tmp_path / "file").write_text("x")
     with pytest.raises(OutputFolderError, match="out_dir"):
         write_layer_report(tmp_path / "file", after, a.metrics, a.maps)
+
+
+def test_vertical_spin_share_of_a_bed_with_one_spinning_and_one_moving_sphere():
+    """One sphere spins about z at w (KE 1/5 m r^2 w^2), one translates at v (KE 1/2 m v^2): the
+    share is the first over their sum, and the largest |w_z| is w."""
+    from analysis.spread_studies import vertical_spin_numbers
+
+    w, v = 300.0, 1e-3
+    bed = Bed(positions=[[1e-4, 1e-4, R], [3e-4, 1e-4, R]], radii=[R, R], box_low=[0, 0, 0],
+              box_high=[4e-4, 2e-4, 1e-3], periodic=[False, True, False],
+              velocities=[[0, 0, 0], [v, 0, 0]], angular_velocities=[[0, 0, -w], [0, 0, 0]],
+              material_names=["PA12"], scene={"materials": {"PA12": {"density": RHO}}})
+    m = 4.0 / 3.0 * math.pi * R ** 3 * RHO
+    spin, move = 0.2 * m * R ** 2 * w ** 2, 0.5 * m * v ** 2
+    out = vertical_spin_numbers(bed)
+    assert out["ke_spin_z_share"] == pytest.approx(spin / (spin + move), rel=1e-12)
+    assert out["max_vertical_spin"] == w
