@@ -408,24 +408,26 @@ def timed_run(engine, scene, folder):
     return rec
 
 
-def paired_timing(names, repeats, out=CACHE, log=print):
+def paired_timing(names, repeats, out=CACHE, log=print, seeds=(1,)):
     """YADE at fast and LAMMPS at reference settings run in turn (Y L Y L ...), ``repeats``
-    pairs per scene, seed 1, one thread each: the ratio of each pair, so that a change in the
-    shared machine's load between the two runs of the validation does not enter it.  Writes
-    ``paired.json`` (every pair's records; a scene timed again replaces its entry)."""
+    pairs per scene and seed, one thread each: the ratio of each pair, so that a change in the
+    shared machine's load between the two runs of the validation does not enter it.  With
+    several ``seeds`` the ratio also averages over how long each seed's bed takes to settle,
+    which one seed's pairs cannot.  Writes ``paired.json`` (every pair's records with its seed;
+    a scene timed again replaces its entry)."""
     path = os.path.join(out, "paired.json")
     done = json.load(open(path)) if os.path.exists(path) else {}
     for name in names:
-        yscene, lscene = paired_scenes(name)
         pairs = []
-        for k in range(repeats):
+        for seed, k in ((seed, k) for seed in seeds for k in range(repeats)):
+            yscene, lscene = paired_scenes(name, seed)
             y = timed_run("yade", yscene, os.path.join(out, "paired", f"{name}-yade"))
             lam = timed_run("lammps", lscene, os.path.join(out, "paired", f"{name}-lammps"))
             keep = ("process_cpu_time_s", "whole_process_cpu_s", "cpu_time_s", "particle_steps", "steps",
                     "packing_fraction", "coordination_number", "status")
             pairs.append({"yade": {k_: y.get(k_) for k_ in keep}, "lammps": {k_: lam.get(k_) for k_ in keep},
-                          "load": os.getloadavg()[0]})
-            log(f"{_dt.datetime.now():%H:%M:%S} paired {name} {k + 1}/{repeats}: YADE fast "
+                          "load": os.getloadavg()[0], "seed": seed})
+            log(f"{_dt.datetime.now():%H:%M:%S} paired {name} seed {seed} {k + 1}/{repeats}: YADE fast "
                 f"{y['process_cpu_time_s']:.2f} s, LAMMPS {lam['process_cpu_time_s']:.2f} s "
                 f"(ratio {y['process_cpu_time_s'] / lam['process_cpu_time_s']:.3f}; whole processes "
                 f"{y['whole_process_cpu_s']:.2f} / {lam['whole_process_cpu_s']:.2f} s)")
@@ -451,7 +453,9 @@ def paired_rows(out=CACHE):
         med = lambda f: float(np.median([f(p) for p in ps]))  # noqa: E731
         ratios = [p["yade"]["process_cpu_time_s"] / p["lammps"]["process_cpu_time_s"] for p in ps]
         rows.append({
-            "scene": name, "pairs": len(ps),
+            "scene": name, "pairs": len(ps), "seeds": sorted({p.get("seed", 1) for p in ps}),
+            "ratio_of_sums": sum(p["yade"]["process_cpu_time_s"] for p in ps)
+            / sum(p["lammps"]["process_cpu_time_s"] for p in ps),
             "yade_cpu": med(lambda p: p["yade"]["process_cpu_time_s"]),
             "lammps_cpu": med(lambda p: p["lammps"]["process_cpu_time_s"]),
             "ratio": float(np.median(ratios)), "ratio_min": min(ratios), "ratio_max": max(ratios),
@@ -474,13 +478,16 @@ def paired_rows(out=CACHE):
 
 
 def paired_table(rows) -> list:
-    out = ["| scene | pairs | CPU to analysed bed: YADE fast / LAMMPS reference [s] | ratio, median (min-max) | "
-           "ratio, whole processes | particle-steps YADE / LAMMPS | CPU per particle-step YADE / LAMMPS | "
-           "deposition only: YADE / LAMMPS' whole | fixed CPU outside the deposition: YADE / LAMMPS [s] |",
-           "|---|---|---|---|---|---|---|---|---|"]
+    out = ["| scene | pairs (seeds) | CPU to analysed bed: YADE fast / LAMMPS reference [s] | ratio, median (min-max) | "
+           "ratio of the summed CPU | ratio, whole processes | particle-steps YADE / LAMMPS | "
+           "CPU per particle-step YADE / LAMMPS | deposition only: YADE / LAMMPS' whole | "
+           "fixed CPU outside the deposition: YADE / LAMMPS [s] |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        out.append(f"| `{r['scene']}` | {r['pairs']} | {r['yade_cpu']:.2f} / {r['lammps_cpu']:.2f} | "
-                   f"**{r['ratio']:.2f}** ({r['ratio_min']:.2f}-{r['ratio_max']:.2f}) | {r['whole_ratio']:.2f} | "
+        seeds = ", ".join(map(str, r["seeds"]))
+        out.append(f"| `{r['scene']}` | {r['pairs']} ({seeds}) | {r['yade_cpu']:.2f} / {r['lammps_cpu']:.2f} | "
+                   f"**{r['ratio']:.2f}** ({r['ratio_min']:.2f}-{r['ratio_max']:.2f}) | {r['ratio_of_sums']:.2f} | "
+                   f"{r['whole_ratio']:.2f} | "
                    f"{r['step_ratio']:.3f} | {r['engine_cost_ratio']:.1f} | {r['deposition_ratio']:.2f} | "
                    f"{r['overhead_yade']:.2f} / {r['overhead_lammps']:.2f} |")
     return out
@@ -497,11 +504,13 @@ def main():
     ap.add_argument("--until", default=None, help="HH:MM: start no new run after this time")
     ap.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS))
     ap.add_argument("--paired", type=int, default=0, metavar="N",
-                    help="only time N pairs (YADE fast, LAMMPS reference; seed 1) of each --paired-scenes scene")
+                    help="only time N pairs (YADE fast, LAMMPS reference) per --paired-seeds seed of each "
+                         "--paired-scenes scene")
     ap.add_argument("--paired-scenes", nargs="+", default=list(PAIRED_SCENES), choices=PAIRED_SCENES)
+    ap.add_argument("--paired-seeds", type=int, nargs="+", default=[1], metavar="SEED")
     a = ap.parse_args()
     if a.paired:
-        paired_timing(a.paired_scenes, a.paired, a.out, log=lambda m: print(m, flush=True))
+        paired_timing(a.paired_scenes, a.paired, a.out, log=lambda m: print(m, flush=True), seeds=a.paired_seeds)
         if collect(a.out, SEEDS):
             make_report(a.out, seeds=SEEDS)
         else:  # a report made from pairs alone would blank the validation's tables
