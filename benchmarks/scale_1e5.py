@@ -70,10 +70,14 @@ def yade_bed_row(bed_dir, time_file=None, lammps=None):
         dz = (f"{n['coordination_number_mean'] - ref['coordination_number_mean']:+.3f} (s.e. "
               f"{math.hypot(n['coordination_number_se'], ref['coordination_number_se']):.3f})")
     ps, cpu, wall = p["particle_steps"], p["cpu_time_s"], p["wall_time_s"]
-    row = (f"| YADE, 1 thread | {bed.status} | {bed.n} | {p['steps']} | {p['simulated_time_s']:.4f} | {wall:.0f} "
+    threads = int(p.get("threads") or 1)
+    row = (f"| YADE, {threads} thread{'s' if threads > 1 else ''} | {bed.status} | {bed.n} | {p['steps']} | {p['simulated_time_s']:.4f} | {wall:.0f} "
            f"| {cpu:.0f} | {ps:.3g} | {ps / cpu:.3g} | {ps / wall:.3g} | {rss} | {phi} | {z} | {dphi} | {dz} |")
-    scaling = {"engine": "yade", "threads": 1, "ranks": 1, "n_particles": int(bed.n),
-               "seconds_per_particle_step": cpu / ps, "cpu_time": True, "status": bed.status}
+    # one thread: CPU per particle-step (what the other one-thread rows hold); several: wall time,
+    # since the CPU then sums the threads
+    scaling = {"engine": "yade", "threads": threads, "ranks": 1, "n_particles": int(bed.n),
+               "seconds_per_particle_step": (cpu if threads == 1 else wall) / ps, "cpu_time": threads == 1,
+               "status": bed.status}
     return row, scaling
 
 
@@ -120,7 +124,8 @@ def main():
     yade_row = None
     if a.yade_bed:
         yade_row, scaling = yade_bed_row(a.yade_bed, a.yade_time, lammps)
-        scale_rows.update("benchmarks/scale_1e5.py --yade-bed (the whole YADE 1e5 bed, one thread, CPU)", [scaling])
+        what = "one thread, CPU" if scaling["threads"] == 1 else f"{scaling['threads']} threads, wall time"
+        scale_rows.update(f"benchmarks/scale_1e5.py --yade-bed (the whole YADE 1e5 bed, {what})", [scaling])
     if rows:
         scale_rows.update("benchmarks/scale_1e5.py (the 1e5 bed: LAMMPS whole deposition wall time; YADE partial run, CPU)", rows)
     print(json.dumps(out, indent=1))
