@@ -14,7 +14,7 @@ process only, if resumed), phi and Z with their window s.e. from ``experiments/a
 ... --json D/numbers.json``, and their differences from LAMMPS' bed (its numbers.json under
 ``--dir`` if there, else the figures quoted in the README, LAMMPS_1E5_README)::
 
-    /usr/bin/python3 benchmarks/scale_1e5.py --yade-bed results/bed_1e5
+    /usr/bin/python3 benchmarks/scale_1e5.py --yade-bed results/bed_1e5 [--paused-s S]
 """
 import argparse
 import json
@@ -47,9 +47,10 @@ YADE_ROW_HEADER = ("| engine | status | N | steps | simulated [s] | wall [s] | C
                    "| phi - LAMMPS | Z - LAMMPS |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
 
 
-def yade_bed_row(bed_dir, time_file=None, lammps=None):
+def yade_bed_row(bed_dir, time_file=None, lammps=None, paused_s=0.0):
     """(markdown row, scaling.json row) of a finished YADE deposition in ``bed_dir`` (see the
-    module docstring); a missing analysis or time file leaves its cells "not run"."""
+    module docstring); a missing analysis or time file leaves its cells "not run";
+    ``paused_s`` [s]: wall time the run was stopped for (SIGSTOP), taken off its wall time."""
     from yadelib.bed import Bed
 
     bed = Bed.load(os.path.join(bed_dir, "bed.npz"))
@@ -69,7 +70,7 @@ def yade_bed_row(bed_dir, time_file=None, lammps=None):
                 f"{math.hypot(n['packing_fraction_se'], ref['packing_fraction_se']):.4f})")
         dz = (f"{n['coordination_number_mean'] - ref['coordination_number_mean']:+.3f} (s.e. "
               f"{math.hypot(n['coordination_number_se'], ref['coordination_number_se']):.3f})")
-    ps, cpu, wall = p["particle_steps"], p["cpu_time_s"], p["wall_time_s"]
+    ps, cpu, wall = p["particle_steps"], p["cpu_time_s"], p["wall_time_s"] - paused_s
     threads = int(p.get("threads") or 1)
     row = (f"| YADE, {threads} thread{'s' if threads > 1 else ''} | {bed.status} | {bed.n} | {p['steps']} | {p['simulated_time_s']:.4f} | {wall:.0f} "
            f"| {cpu:.0f} | {ps:.3g} | {ps / cpu:.3g} | {ps / wall:.3g} | {rss} | {phi} | {z} | {dphi} | {dz} |")
@@ -86,6 +87,8 @@ def main():
     ap.add_argument("--dir", default=os.path.join(ROOT, "results", "scale"))
     ap.add_argument("--yade-bed", default=None, help="folder of the whole YADE 1e5 deposition")
     ap.add_argument("--yade-time", default=None, help="its /usr/bin/time -v -o file (default YADE_BED.time)")
+    ap.add_argument("--paused-s", type=float, default=0.0,
+                    help="wall seconds the YADE run was stopped (SIGSTOP) for, taken off its wall time")
     a = ap.parse_args()
     from yadelib.bed import Bed
     import scale_rows
@@ -123,7 +126,7 @@ def main():
                      "sim_time_s": r["sim_time_s"], "cpu_time": True})
     yade_row = None
     if a.yade_bed:
-        yade_row, scaling = yade_bed_row(a.yade_bed, a.yade_time, lammps)
+        yade_row, scaling = yade_bed_row(a.yade_bed, a.yade_time, lammps, a.paused_s)
         what = "one thread, CPU" if scaling["threads"] == 1 else f"{scaling['threads']} threads, wall time"
         scale_rows.update(f"benchmarks/scale_1e5.py --yade-bed (the whole YADE 1e5 bed, {what})", [scaling])
     if rows:
