@@ -90,6 +90,8 @@ def main():
     ap.add_argument("--paused-s", type=float, default=0.0,
                     help="wall seconds the YADE run was stopped (SIGSTOP) for, taken off its wall time")
     a = ap.parse_args()
+    if not (a.paused_s >= 0 and math.isfinite(a.paused_s)):
+        ap.error(f"--paused-s must be a finite number of seconds >= 0, not {a.paused_s}")
     from yadelib.bed import Bed
     import scale_rows
 
