@@ -242,12 +242,18 @@ def fidelity_markdown(command, scene, rows, records, missing) -> str:
              f"Scene `{scene.name}` ({scene.recoater.kind}, gap {scene.recoater.gap * 1e6:.0f} um, "
              f"{scene.recoater.speed} m/s, rolling friction {scene.contact.law_fields.get('rolling_friction', 0)}, "
              f"{scene.insertion.target_value:g} spheres in the supply), one `experiments/spread.py --no-vtk` run per "
-             "setting and seed, one thread, `nice -n 10`, on a 2-core machine shared with four other jobs (CPU time "
+             "setting and seed, one thread, `nice -n 10`, on a 2-core machine with other jobs running (CPU time "
              "is quoted; wall time depends on the load). Differences are same-seed differences against the "
              f"`{AGAINST}` run, mean ± s.d. over seeds (n), and the half-width of the mean's 95 % interval "
              "(Student t: 4.30 s.e. for 3 seeds); a setting is *inside* when that interval lies within the budget (layer φ ±0.005, coverage ±0.01), *not resolved* when the bound "
              "lies inside that interval. Another stiffness or time step is another realisation of the same seed: "
              "the paired difference carries the full seed-to-seed scatter of one layer.", ""]
+    earlier = [r for r in records if r.get("from_record")]
+    if earlier:
+        lines += [f"{len(earlier)} of the {len(records)} runs are taken from the record "
+                  f"`{earlier[0]['from_record']}` (an earlier version of this page's JSON: their run folders were "
+                  "not on this machine any more), each only where its scene identity is the one the scene gives "
+                  "now; the code of every run is listed at the end.", ""]
     if missing:
         lines += ["Runs without a layer (left out): " + ", ".join(missing) + ".", ""]
     lines += ["## Settings", "", "| setting | `--set` | computed (E factor, Δt, KE*) |", "|---|---|---|"]
@@ -289,16 +295,32 @@ def fidelity_markdown(command, scene, rows, records, missing) -> str:
     return "\n".join(lines) + "\n"
 
 
+def recorded_runs(path) -> dict:
+    """The runs of an earlier ``fidelity.json`` (``--record``), by (setting, seed, scene identity).  A
+    record stands in for a run whose folder is not in ``--runs`` (a run cache lost with its machine)
+    only where its scene identity is the one the scene gives now, so a changed scene runs anew."""
+    if not path:
+        return {}
+    with open(path if os.path.isabs(path) else os.path.join(HERE, path)) as fh:
+        runs = json.load(fh).get("runs", [])
+    return {(r["setting"], r["seed"], r["scene_id"]): r for r in runs if r.get("scene_id")}
+
+
 def fidelity_study(args, scene):
     scene_path = os.path.abspath(os.path.join(HERE, args.scene))
     runs = os.path.abspath(os.path.join(HERE, args.runs))
     os.makedirs(runs, exist_ok=True)
     records, missing = [], []
+    recorded = recorded_runs(args.record)
     for seed in args.seeds:
         for setting in args.settings:
             at = scene_at(scene, setting)
             folder = os.path.join(runs, f"{setting}_s{seed}")
             scene_id = at.with_overrides({"seed": seed}).identity()
+            earlier = recorded.get((setting, seed, scene_id))
+            if earlier is not None and not layer_done(folder, scene_id):
+                records.append(dict(earlier, from_record=args.record))
+                continue
             if not args.report_only:
                 run_one("yade", scene_path, seed, args.set + SETTINGS[setting], folder, os.path.join(runs, "runs.log"),
                         scene_id)
@@ -314,7 +336,8 @@ def fidelity_study(args, scene):
     rows = summarise(records, args.settings)
     command = "nice -n 10 /usr/bin/python3 benchmarks/spread_fidelity.py " + shlex.join(
         ["--scene", args.scene, "--seeds", *map(str, args.seeds), "--settings", *args.settings]
-        + [x for s in args.set for x in ("--set", s)] + ["--runs", args.runs, "--report", args.report])
+        + [x for s in args.set for x in ("--set", s)] + (["--record", args.record] if args.record else [])
+        + ["--runs", args.runs, "--report", args.report])
     report = os.path.join(HERE, args.report)
     os.makedirs(report, exist_ok=True)
     atomic_write(os.path.join(report, "fidelity.md"), fidelity_markdown(command, scene, rows, records, missing))
@@ -411,6 +434,8 @@ def main(argv=None):
                     help="run one pass of SCENE and report its cost instead of the fidelity study")
     ap.add_argument("--report-only", action="store_true",
                     help="run nothing: the report from the runs already in --runs (the others listed as missing)")
+    ap.add_argument("--record", default=None, metavar="FIDELITY_JSON",
+                    help="an earlier fidelity.json whose runs stand in for those not in --runs (same scene identity)")
     ap.add_argument("--runs", default="results/spread_fidelity")
     ap.add_argument("--report", default="reports/spreading")
     args = ap.parse_args(argv)
@@ -427,6 +452,12 @@ def main(argv=None):
     except ConfigError as exc:
         print(f"spread_fidelity: {exc}", file=sys.stderr)
         return 2
+    if args.record:
+        try:
+            recorded_runs(args.record)
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+            print(f"spread_fidelity: --record {args.record!r}: not a readable fidelity.json ({exc})", file=sys.stderr)
+            return 2
     if args.pass_scene:
         sys.path.insert(0, os.path.join(HERE, "experiments"))
         return one_pass(args, scene)
