@@ -117,6 +117,39 @@ def paired(records, setting, key, relative=False, against=AGAINST):
     return out
 
 
+def same_seed_correlation(records, setting, key, against=AGAINST) -> float:
+    """Pearson correlation over seeds of ``key`` between ``setting`` and ``against`` (NaN below 3
+    seeds): how much of one layer's seed-to-seed scatter the pairing by seed takes out of a
+    difference (its variance is sd_a² + sd_b² - 2 r sd_a sd_b)."""
+    by = {(r["setting"], r["seed"]): r.get(key) for r in records}
+    pairs = [(v, by[(against, seed)]) for (st, seed), v in by.items()
+             if st == setting and v is not None and by.get((against, seed)) is not None]
+    if len(pairs) < 3:
+        return float("nan")
+    import numpy as np
+
+    a, b = np.array(pairs, dtype=float).T
+    return float(np.corrcoef(a, b)[0, 1]) if a.std() > 0 and b.std() > 0 else float("nan")
+
+
+def unpaired_half_width(a, b) -> tuple:
+    """(difference of the means, its s.e., the half-width of its 95 % interval) of two settings'
+    values over all their seeds (``analysis.statistics.difference_statistics``; Student t with
+    Welch-Satterthwaite degrees of freedom).  Where the same-seed correlation is near zero this uses
+    every run of either setting, not only the seeds both have."""
+    from scipy.stats import t
+
+    from analysis.statistics import difference_statistics
+
+    d = difference_statistics(a, b)
+    se = d["standard_error"]
+    if not math.isfinite(se) or se == 0:
+        return d["difference"], se, float("nan")
+    va, vb = a.sd ** 2 / a.n, b.sd ** 2 / b.n
+    df = (va + vb) ** 2 / (va ** 2 / (a.n - 1) + vb ** 2 / (b.n - 1))
+    return d["difference"], se, float(t.ppf(0.975, df) * se)
+
+
 def half_width(st) -> float:
     """Half-width of the 95 % confidence interval of a mean difference (Student t with n - 1
     degrees of freedom x s.e.; 4.30 s.e. for 3 seeds); NaN with fewer than 2 seeds."""
@@ -156,6 +189,12 @@ def summarise(records, settings):
             st = seed_statistics(paired(records, setting, key, relative=kind == "rel"))
             row["d_" + key] = dict(st._asdict(), ci95_half_width=half_width(st))
             row["verdict_" + key] = verdict(st, tol) if tol is not None and setting != AGAINST else "-"
+            row["r_" + key] = same_seed_correlation(records, setting, key) if setting != AGAINST else float("nan")
+            if kind == "abs" and setting != AGAINST:
+                mine = seed_statistics([r.get(key) for r in rs])
+                theirs = seed_statistics([r.get(key) for r in records if r["setting"] == AGAINST])
+                row["unpaired_" + key] = dict(zip(("difference", "se", "ci95_half_width"),
+                                                  unpaired_half_width(mine, theirs)))
         for key in ("cpu_time_s", "wall_time_s", "particle_steps", "steps", "particle_steps_per_cpu_s"):
             row[key] = seed_statistics([r.get(key) for r in rs])._asdict()
         row["speedup_vs_converged"] = (seed_statistics(conv_cpu).mean / row["cpu_time_s"]["mean"]
@@ -227,7 +266,13 @@ def conclusions(rows) -> list:
             res = ("" if not math.isfinite(hw) else
                    f"; the 95 % interval (±{hw:.4f}) is {'narrower' if hw < tol else 'wider'} than the budget ±{tol:g}, "
                    f"so {'the verdict is resolved' if hw < tol else 'a difference below the budget cannot be resolved with these seeds'}")
-            parts.append(f"{name} {d['mean']:+.4f} ± {d['sd']:.4f} ({d['n']}): {r['verdict_' + key]}{res}")
+            u = r.get("unpaired_" + key)
+            if u and math.isfinite(u["ci95_half_width"]):
+                res += (f"; unpaired (the means of every run of each setting, Welch): {u['difference']:+.4f}, "
+                        f"95 %: ±{u['ci95_half_width']:.4f}")
+            rr = r.get("r_" + key, float("nan"))
+            corr = "" if not math.isfinite(rr) else f" (same-seed correlation with {AGAINST} r = {rr:.2f})"
+            parts.append(f"{name} {d['mean']:+.4f} ± {d['sd']:.4f} ({d['n']}){corr}: {r['verdict_' + key]}{res}")
         if parts:
             out.append(f"- `{r['setting']}` ({r['settings']}): " + "; ".join(parts)
                        + f". CPU {r['cpu_time_s']['mean']:.0f} s a pass; the converged pass takes {r['speedup_vs_converged']:.1f}× as much.")
