@@ -250,6 +250,21 @@ def between_lines(records, rows) -> list:
     return out
 
 
+def resolution(mean, hw, tol, said) -> str:
+    """Why a verdict (:func:`verdict`) is or is not resolved: where the 95 % interval mean ± hw lies
+    against the budget ±tol."""
+    reach = abs(mean) + hw
+    if said in ("inside", "**outside**"):
+        side = "inside" if said == "inside" else "outside"
+        return (f"the 95 % interval ({mean:+.4f} ± {hw:.4f}) lies wholly {side} the budget ±{tol:g} "
+                f"(|mean| + half-width = {reach:.4f}): resolved")
+    if hw >= tol:
+        return (f"the 95 % interval (±{hw:.4f}) is wider than the budget ±{tol:g}, so a difference below the "
+                "budget cannot be resolved with these seeds")
+    return (f"the 95 % interval (±{hw:.4f}) is narrower than the budget ±{tol:g}, but with the mean it reaches "
+            f"{reach:.4f}, past the bound: not resolved with these seeds")
+
+
 def conclusions(rows) -> list:
     """One line per setting: its verdicts, the resolution of its paired differences against the
     budget, and its CPU against converged."""
@@ -263,9 +278,7 @@ def conclusions(rows) -> list:
             if not d["n"]:
                 continue
             hw = d["ci95_half_width"]
-            res = ("" if not math.isfinite(hw) else
-                   f"; the 95 % interval (±{hw:.4f}) is {'narrower' if hw < tol else 'wider'} than the budget ±{tol:g}, "
-                   f"so {'the verdict is resolved' if hw < tol else 'a difference below the budget cannot be resolved with these seeds'}")
+            res = "" if not math.isfinite(hw) else "; " + resolution(d["mean"], hw, tol, r["verdict_" + key])
             u = r.get("unpaired_" + key)
             if u and math.isfinite(u["ci95_half_width"]):
                 res += (f"; unpaired (the means of every run of each setting, Welch): {u['difference']:+.4f}, "
