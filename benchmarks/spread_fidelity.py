@@ -51,7 +51,7 @@ from spread_engines import layer_done, run_one, run_record  # noqa: E402  (one s
 from analysis.statistics import seed_statistics  # noqa: E402
 from yadelib import fidelity, laws  # noqa: E402
 from yadelib.config import ConfigError, load_scene  # noqa: E402
-from yadelib.fileio import atomic_write  # noqa: E402
+from yadelib.fileio import atomic_write, write_report_page  # noqa: E402
 
 REFERENCE_PRESET = ['fidelity.preset="reference"', "fidelity.stiffness_factor=0", "fidelity.ke_threshold=0"]
 PRESET_KE = ["fidelity.ke_threshold=0"]
@@ -398,7 +398,7 @@ def fidelity_study(args, scene):
         + ["--runs", args.runs, "--report", args.report])
     report = os.path.join(HERE, args.report)
     os.makedirs(report, exist_ok=True)
-    atomic_write(os.path.join(report, "fidelity.md"), fidelity_markdown(command, scene, rows, records, missing))
+    write_report_page(os.path.join(report, "fidelity.md"), fidelity_markdown(command, scene, rows, records, missing))
     atomic_write(os.path.join(report, "fidelity.json"),
                  json.dumps({"command": command, "scene": scene.name, "against": AGAINST, "budget": BUDGET,
                              "rows": rows, "runs": records, "missing": missing}, indent=1, default=str) + "\n")
