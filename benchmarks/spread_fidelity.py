@@ -292,6 +292,26 @@ def conclusions(rows) -> list:
     return out
 
 
+def missing_text(missing) -> str:
+    """``missing`` ("<setting> seed <k>" entries) as one clause per setting with seed ranges:
+    "fast_soft seeds 10-57, 59"."""
+    by = {}
+    for m in missing:
+        setting, _, seed = m.rpartition(" seed ")
+        by.setdefault(setting, []).append(int(seed))
+    parts = []
+    for setting, seeds in by.items():
+        seeds, runs = sorted(seeds), []
+        for k in seeds:
+            if runs and k == runs[-1][1] + 1:
+                runs[-1][1] = k
+            else:
+                runs.append([k, k])
+        text = ", ".join(f"{a}" if a == b else f"{a}–{b}" for a, b in runs)
+        parts.append(f"`{setting}` seed{'s' if len(seeds) > 1 else ''} {text}")
+    return "; ".join(parts)
+
+
 def fidelity_markdown(command, scene, rows, records, missing) -> str:
     conv = next((r for r in rows if r["setting"] == AGAINST), None)
     lines = [f"# Fidelity of a spreading pass: `{scene.name}`", "",
@@ -313,7 +333,7 @@ def fidelity_markdown(command, scene, rows, records, missing) -> str:
                   "not on this machine any more), each only where its scene identity is the one the scene gives "
                   "now; the code of every run is listed at the end.", ""]
     if missing:
-        lines += ["Runs without a layer (left out): " + ", ".join(missing) + ".", ""]
+        lines += ["Runs without a layer (left out, or not run): " + missing_text(missing) + ".", ""]
     lines += ["## Settings", "", "| setting | `--set` | computed (E factor, Δt, KE*) |", "|---|---|---|"]
     for r in rows:
         lines.append(f"| `{r['setting']}` | {' '.join('`' + s + '`' for s in r['sets']) or '(scene as written)'} | "
