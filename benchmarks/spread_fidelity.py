@@ -103,27 +103,29 @@ def spin_numbers(folder) -> dict:
     return vertical_spin_numbers(Bed.load(os.path.join(folder, "bed.npz")))
 
 
-def paired(records, setting, key, relative=False, against=AGAINST):
-    """Same-seed differences ``setting`` - ``against`` of ``key`` (relative to ``against``'s value
-    when ``relative``)."""
+def seed_pairs(records, setting, key, against=AGAINST) -> list:
+    """(``setting``'s value, ``against``'s value) of ``key`` for every seed both have, by seed."""
     by = {(r["setting"], r["seed"]): r for r in records}
     out = []
     for (st, seed), r in sorted(by.items()):
         c = by.get((against, seed))
         if st != setting or c is None or r.get(key) is None or c.get(key) is None:
             continue
-        d = r[key] - c[key]
-        out.append(d / c[key] if relative else d)
+        out.append((r[key], c[key]))
     return out
+
+
+def paired(records, setting, key, relative=False, against=AGAINST):
+    """Same-seed differences ``setting`` - ``against`` of ``key`` (relative to ``against``'s value
+    when ``relative``)."""
+    return [(v - c) / c if relative else v - c for v, c in seed_pairs(records, setting, key, against)]
 
 
 def same_seed_correlation(records, setting, key, against=AGAINST) -> float:
     """Pearson correlation over seeds of ``key`` between ``setting`` and ``against`` (NaN below 3
     seeds): how much of one layer's seed-to-seed scatter the pairing by seed takes out of a
     difference (its variance is sd_a² + sd_b² - 2 r sd_a sd_b)."""
-    by = {(r["setting"], r["seed"]): r.get(key) for r in records}
-    pairs = [(v, by[(against, seed)]) for (st, seed), v in by.items()
-             if st == setting and v is not None and by.get((against, seed)) is not None]
+    pairs = seed_pairs(records, setting, key, against)
     if len(pairs) < 3:
         return float("nan")
     import numpy as np
@@ -293,12 +295,11 @@ def conclusions(rows) -> list:
 
 
 def missing_text(missing) -> str:
-    """``missing`` ("<setting> seed <k>" entries) as one clause per setting with seed ranges:
+    """``missing`` ((setting, seed) pairs) as one clause per setting with seed ranges:
     "fast_soft seeds 10-57, 59"."""
     by = {}
-    for m in missing:
-        setting, _, seed = m.rpartition(" seed ")
-        by.setdefault(setting, []).append(int(seed))
+    for setting, seed in missing:
+        by.setdefault(setting, []).append(seed)
     parts = []
     for setting, seeds in by.items():
         seeds, runs = sorted(seeds), []
@@ -389,7 +390,7 @@ def fidelity_study(args, scene):
     runs = os.path.abspath(os.path.join(HERE, args.runs))
     os.makedirs(runs, exist_ok=True)
     records, missing = [], []
-    recorded = recorded_runs(args.record)
+    recorded = args.recorded
     for seed in args.seeds:
         for setting in args.settings:
             at = scene_at(scene, setting)
@@ -407,9 +408,10 @@ def fidelity_study(args, scene):
                 r.update(setting=setting, settings_text=describe(at), **spin_numbers(folder))
                 records.append(r)
             else:
-                missing.append(f"{setting} seed {seed}")
+                missing.append((setting, seed))
     if not records:
-        print("spread_fidelity: no run gave a layer: " + ", ".join(missing), file=sys.stderr)
+        print("spread_fidelity: no run gave a layer: " + ", ".join(f"{st} seed {k}" for st, k in missing),
+              file=sys.stderr)
         return 3
     rows = summarise(records, args.settings)
     command = "nice -n 10 /usr/bin/python3 benchmarks/spread_fidelity.py " + shlex.join(
@@ -418,11 +420,13 @@ def fidelity_study(args, scene):
         + ["--runs", args.runs, "--report", args.report])
     report = os.path.join(HERE, args.report)
     os.makedirs(report, exist_ok=True)
-    write_report_page(os.path.join(report, "fidelity.md"), fidelity_markdown(command, scene, rows, records, missing))
+    page = fidelity_markdown(command, scene, rows, records, missing)
+    write_report_page(os.path.join(report, "fidelity.md"), page)
     atomic_write(os.path.join(report, "fidelity.json"),
                  json.dumps({"command": command, "scene": scene.name, "against": AGAINST, "budget": BUDGET,
-                             "rows": rows, "runs": records, "missing": missing}, indent=1, default=str) + "\n")
-    print("\n".join(fidelity_markdown(command, scene, rows, records, missing).splitlines()[:40]))
+                             "rows": rows, "runs": records, "missing": [f"{st} seed {k}" for st, k in missing]},
+                            indent=1, default=str) + "\n")
+    print("\n".join(page.splitlines()[:40]))
     return 3 if missing else 0
 
 
@@ -530,12 +534,11 @@ def main(argv=None):
     except ConfigError as exc:
         print(f"spread_fidelity: {exc}", file=sys.stderr)
         return 2
-    if args.record:
-        try:
-            recorded_runs(args.record)
-        except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
-            print(f"spread_fidelity: --record {args.record!r}: not a readable fidelity.json ({exc})", file=sys.stderr)
-            return 2
+    try:  # read once, before any run: a bad record is refused first
+        args.recorded = recorded_runs(args.record)
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        print(f"spread_fidelity: --record {args.record!r}: not a readable fidelity.json ({exc})", file=sys.stderr)
+        return 2
     if args.pass_scene:
         sys.path.insert(0, os.path.join(HERE, "experiments"))
         return one_pass(args, scene)
