@@ -25,12 +25,20 @@ Two measurements, one subprocess per point, one thread, CPU time of the process
   CPU seconds per particle-step, collider runs, interactions per particle and the share of
   each engine.
 
+* ``--malloc`` (the memory allocator under the same step): the tiled bed in sweep order
+  (``zsort``, what the deposition inserts in) with YADE's C++ objects allocated by glibc's
+  malloc (the default), glibc with transparent huge pages (``GLIBC_TUNABLES=glibc.malloc.hugetlb=1``:
+  2 MiB pages, fewer TLB misses), jemalloc or tcmalloc (``LD_PRELOAD`` of Debian's
+  ``libjemalloc2`` / ``libtcmalloc-minimal4``), alternating, ``--repeats`` times; written to
+  ``reports/scale/allocator.md``.
+
 Writes ``results/bench/locality/*.json`` (a rerun skips done points) and
 ``reports/scale/locality.md``.  Run (about 10 min of one core):
 
     nice -n 10 /usr/bin/python3 benchmarks/locality.py --steps --tiles 2x1 14x13 --orders file random morton --sorted
     nice -n 10 /usr/bin/python3 benchmarks/locality.py --collider --verlet 0.05 0.1 0.186 0.4
     /usr/bin/python3 benchmarks/locality.py --table
+    nice -n 10 /usr/bin/python3 benchmarks/locality.py --malloc glibc glibc_thp jemalloc tcmalloc --tiles 2x1 14x13 --repeats 2
 """
 from __future__ import annotations
 
@@ -55,8 +63,28 @@ from yadelib.provenance import peak_resident_set_bytes  # noqa: E402
 PY = "/usr/bin/python3"
 OUT = os.path.join(ROOT, "results", "bench", "locality")
 REPORT = os.path.join(ROOT, "reports", "scale", "locality.md")
+ALLOCATOR_REPORT = os.path.join(ROOT, "reports", "scale", "allocator.md")
 PARTICLE_STEPS = 1.0e7
 WARMUP = 50
+LIBDIR = "/usr/lib/x86_64-linux-gnu"
+ALLOCATORS = {
+    # name: (environment of the process, the Debian package that provides it)
+    "glibc": ({}, "libc6"),
+    "glibc_thp": ({"GLIBC_TUNABLES": "glibc.malloc.hugetlb=1"}, "libc6 (>= 2.35)"),
+    "jemalloc": ({"LD_PRELOAD": os.path.join(LIBDIR, "libjemalloc.so.2")}, "libjemalloc2"),
+    "tcmalloc": ({"LD_PRELOAD": os.path.join(LIBDIR, "libtcmalloc_minimal.so.4")}, "libtcmalloc-minimal4"),
+}
+
+
+def anon_huge_page_bytes() -> int:
+    """Bytes of this process's anonymous memory in transparent huge pages (/proc/self/smaps_rollup)."""
+    try:
+        for line in open("/proc/self/smaps_rollup"):
+            if line.startswith("AnonHugePages:"):
+                return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 0
 
 
 def _per_engine(O, n_steps, n):
@@ -108,7 +136,8 @@ def steps_point(bed_path, kx, ky, order, sorted_interactions):
             "steps": n, "cpu_time_s": cpu, "wall_time_s": wall, "s_per_particle_step": cpu / (n * N),
             "interactions_per_particle": len(O.interactions) / N, "contacts_per_particle": O.interactions.countReal() / N,
             "collider_runs": collider.numAction - runs0, "ns_per_particle_step": _per_engine(O, n, N),
-            "yade_threads": engine.yade_threads(), "peak_rss_bytes": peak_resident_set_bytes(), **build}
+            "yade_threads": engine.yade_threads(), "peak_rss_bytes": peak_resident_set_bytes(),
+            "anon_huge_page_bytes": anon_huge_page_bytes(), **build}
 
 
 def collider_point(factor, sim_time, target_interv, out_dir):
@@ -142,11 +171,11 @@ def collider_point(factor, sim_time, target_interv, out_dir):
             "contacts_per_particle_end": O.interactions.countReal() / max(len(dep.ys.sphere_ids), 1)}
 
 
-def launch(args, path):
+def launch(args, path, extra_env=None):
     if os.path.exists(path):
         return json.load(open(path))
     os.makedirs(OUT, exist_ok=True)
-    env = dict(os.environ, OMP_NUM_THREADS="1")
+    env = dict(os.environ, OMP_NUM_THREADS="1", **(extra_env or {}))
     load = os.getloadavg()[0]
     proc = subprocess.run([PY, os.path.abspath(__file__), "--one", json.dumps(args)], env=env,
                           capture_output=True, text=True)
@@ -200,6 +229,35 @@ def table():
     return text
 
 
+def malloc_table():
+    """reports/scale/allocator.md from the ``--malloc`` records: mean CPU per particle-step per N and
+    allocator, and its ratio to glibc's at the same N."""
+    recs = [json.load(open(p)) for p in sorted(glob.glob(os.path.join(OUT, "malloc-*.json")))]
+    by = {}
+    for r in recs:
+        by.setdefault((r["n_particles"], r["allocator"]), []).append(r)
+    L = ["# The memory allocator under a YADE step (`benchmarks/locality.py --malloc`)", "",
+         "The settled bench bed tiled sideways, in sweep order (by z, what the deposition inserts in), at rest; one "
+         "thread, CPU time of the process; the allocators alternate run by run. glibc_thp: glibc's malloc with "
+         "`GLIBC_TUNABLES=glibc.malloc.hugetlb=1` (transparent huge pages on the heap; the machine's THP mode is "
+         "`madvise`); jemalloc, tcmalloc: `LD_PRELOAD` of Debian's libjemalloc2 / libtcmalloc-minimal4.", "",
+         "    nice -n 10 /usr/bin/python3 benchmarks/locality.py --malloc glibc glibc_thp jemalloc tcmalloc --tiles 2x1 14x13 --repeats 2",
+         "", "| N | allocator | runs | CPU s per particle-step (each run) | mean | vs glibc | in huge pages [MiB] | peak RSS [MiB] | load |",
+         "|---|---|---|---|---|---|---|---|---|"]
+    for (n, alloc) in sorted(by, key=lambda k: (k[0], list(ALLOCATORS).index(k[1]))):
+        rs = by[(n, alloc)]
+        mean = float(np.mean([r["s_per_particle_step"] for r in rs]))
+        base = by.get((n, "glibc"))
+        ratio = mean / float(np.mean([r["s_per_particle_step"] for r in base])) if base else float("nan")
+        each = ", ".join(f"{r['s_per_particle_step']:.3g}" for r in rs)
+        L.append(f"| {n} | {alloc} | {len(rs)} | {each} | "
+                 f"{mean:.3g} | {ratio:.3f} | {max(r.get('anon_huge_page_bytes', 0) for r in rs) / 2**20:.0f} | "
+                 f"{max(r['peak_rss_bytes'] for r in rs) / 2**20:.0f} | "
+                 f"{min(r['load_at_start'] for r in rs):.1f}–{max(r['load_at_start'] for r in rs):.1f} |")
+    atomic_write(ALLOCATOR_REPORT, "\n".join(L) + "\n")
+    return "\n".join(L)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--one", help=argparse.SUPPRESS)
@@ -213,6 +271,9 @@ def main():
     ap.add_argument("--verlet", type=float, nargs="+", default=[0.05, 0.1, 0.186, 0.4])
     ap.add_argument("--target-interv", type=int, default=None)
     ap.add_argument("--sim-time", type=float, default=0.03)
+    ap.add_argument("--malloc", nargs="+", choices=list(ALLOCATORS), default=None,
+                    help="time the --tiles beds in sweep order under these allocators (reports/scale/allocator.md)")
+    ap.add_argument("--repeats", type=int, default=2, help="runs per allocator and N with --malloc")
     a = ap.parse_args()
     if a.one:
         args = json.loads(a.one)
@@ -222,6 +283,28 @@ def main():
             rec = collider_point(args["factor"], args["sim_time"], args["target_interv"], args["out"])
         print(json.dumps(rec))
         return
+    if a.malloc:
+        import scaling
+
+        for alloc in a.malloc:
+            lib = ALLOCATORS[alloc][0].get("LD_PRELOAD")
+            if lib and not os.path.exists(lib):
+                print(f"--malloc {alloc}: {lib} is missing (apt-get install {ALLOCATORS[alloc][1]})", file=sys.stderr)
+                sys.exit(2)
+        bed = a.bed or scaling.default_bed_path()
+        for t in a.tiles:
+            kx, ky = (int(v) for v in t.split("x"))
+            for rep in range(1, a.repeats + 1):
+                for alloc in a.malloc:
+                    name = f"malloc-{kx}x{ky}-{alloc}-r{rep}"
+                    rec = launch({"kind": "steps", "bed": bed, "kx": kx, "ky": ky, "order": "zsort", "sorted": False},
+                                 os.path.join(OUT, name + ".json"), ALLOCATORS[alloc][0])
+                    if rec is not None and "allocator" not in rec:
+                        rec["allocator"] = alloc
+                        atomic_write(os.path.join(OUT, name + ".json"), json.dumps(rec))
+        print(malloc_table())
+        if not (a.steps or a.collider):
+            return
     if a.steps:
         import scaling
 
