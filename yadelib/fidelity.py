@@ -55,7 +55,8 @@ the PA12/glass mixture (not softened, ΔZ -0.49): the impact overlap as written 
 Made again with 3 seeds (reports/fidelity/README.md): fast inside in the mean on the reference
 bench and coarse glass (seed scatter of the same order as the budget), the metal powder
 unresolved (31-41 spheres in its window); on the two fallback scenes the reference settings are
-off themselves (the mixture Δφ -0.007; frictionless beds crystallise or not by chance).
+unresolved themselves (the mixture: Δφ -0.007 over 3 seeds, then -0.000 +- 0.013 over the same 3 seeds on
+later code, reports/fidelity/mixture.md; frictionless beds crystallise or not by chance).
 
 Engine-free; config applies the settings (``config.Fidelity``).
 """
@@ -246,7 +247,8 @@ def fallback_reason(given) -> str:
     if overlap > CALIBRATED_MAX_IMPACT_OVERLAP and not has_adhesion(given):  # adhesion has its own rules
         return (f"impact overlap above the calibrated range ({overlap:.2%} of d_min as written > "
                 f"{CALIBRATED_MAX_IMPACT_OVERLAP:.1%}, the calibration's softest point, on the Z budget's edge; "
-                "validation: the PA12/glass mixture at 4.5 %, fast ΔZ -0.49 against converged, 2 seeds)")
+                "validation: the PA12/glass mixture at 4.5 %, fast ΔZ -0.49 against converged, 2 seeds; "
+                "-0.07 +- 0.26 with 3 seeds later, inside the noise of its window: unresolved)")
     return ""
 
 
