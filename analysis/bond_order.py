@@ -36,7 +36,6 @@ bonds may reach spheres outside it. Positions are in m; every result is dimensio
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 from scipy.special import sph_harm
 
 from yadelib import geometry
@@ -58,14 +57,8 @@ def bonds(positions, radii, box_low, periods, cutoff=DEFAULT_CUTOFF):
     radii = np.asarray(radii, float)
     if len(radii) < 2:
         return np.zeros((0, 2), int), np.zeros((0, 3))
-    p, boxsize = geometry.wrap_positions(positions, box_low, periods)
-    reach = 2.0 * cutoff * float(np.max(radii))
-    for ax in np.flatnonzero(boxsize > 0):
-        if boxsize[ax] < 2.0 * reach:
-            raise ValueError(f"the periodic length along {'xyz'[ax]} ({boxsize[ax]} m) is shorter than twice the "
-                             f"neighbour distance {reach} m: a bond could reach the same sphere through two images")
-    tree = cKDTree(p, boxsize=boxsize if np.any(boxsize > 0) else None)
-    pairs = tree.query_pairs(reach, output_type="ndarray")
+    p, boxsize, pairs = geometry.pairs_within(positions, box_low, periods, 2.0 * cutoff * float(np.max(radii)),
+                                              "neighbour distance 2 cutoff R_max", "bond")
     if len(pairs) == 0:
         return np.zeros((0, 2), int), np.zeros((0, 3))
     pairs = np.sort(pairs, axis=1)

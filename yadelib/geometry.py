@@ -74,6 +74,20 @@ def wrap_positions(positions, box_low, periods):
     return p, boxsize
 
 
+def pairs_within(positions, box_low, periods, reach, reach_name="distance", verb="meet"):
+    """(positions wrapped into the box, the cKDTree ``boxsize``, pairs (M, 2)) of the centres
+    closer than ``reach`` [m], minimum image along periodic axes, each pair once (cKDTree's
+    order).  A period shorter than 2 ``reach`` is refused: a pair could then ``verb`` through
+    two images (``reach_name`` names the reach in the message)."""
+    p, boxsize = wrap_positions(positions, box_low, periods)
+    for ax in np.flatnonzero(boxsize > 0):
+        if boxsize[ax] < 2.0 * reach:
+            raise ValueError(f"the periodic length along {'xyz'[ax]} ({boxsize[ax]} m) is shorter than twice the "
+                             f"{reach_name} ({reach} m): a pair could {verb} through two images")
+    tree = cKDTree(p, boxsize=boxsize if np.any(boxsize > 0) else None)
+    return p, boxsize, tree.query_pairs(reach, output_type="ndarray")
+
+
 def sphere_contacts(positions, radii, box_low, periods, gap=0.0):
     """(pairs (M, 2) with i < j, overlaps (M,) [m]) of the touching spheres (module
     docstring): overlap R_i + R_j - |x_i - x_j| > -gap, minimum image along periodic axes;
@@ -83,14 +97,8 @@ def sphere_contacts(positions, radii, box_low, periods, gap=0.0):
     radii = np.asarray(radii, float)
     if len(radii) < 2:
         return np.zeros((0, 2), int), np.zeros(0)
-    p, boxsize = wrap_positions(positions, box_low, periods)
-    reach = 2.0 * float(np.max(radii)) + gap
-    for ax in np.flatnonzero(boxsize > 0):
-        if boxsize[ax] < 2.0 * reach:
-            raise ValueError(f"the periodic length along {'xyz'[ax]} ({boxsize[ax]} m) is shorter than twice the "
-                             f"contact distance 2 R_max + gap ({reach} m): a pair could touch through two images")
-    tree = cKDTree(p, boxsize=boxsize if np.any(boxsize > 0) else None)
-    pairs = tree.query_pairs(reach, output_type="ndarray")
+    p, boxsize, pairs = pairs_within(positions, box_low, periods, 2.0 * float(np.max(radii)) + gap,
+                                     "contact distance 2 R_max + gap", "touch")
     if len(pairs) == 0:
         return np.zeros((0, 2), int), np.zeros(0)
     i, j = pairs[:, 0], pairs[:, 1]
