@@ -76,6 +76,8 @@ STUDIES = {
         "reference": ("yade", {}, "Δt 0.1 T_R, KE* 1e-4 (the scene as written; what the fast preset falls back to)"),
         "fast_without_fallback": ("yade", WITHOUT_FALLBACK, "the fast preset's own settings (E x 0.3, 0.6 T_R, KE* 1e-3), "
                                                             "its low-friction fallback skipped"),
+        "fast_ke1e-5": ("yade", {"fidelity.preset": "fast", "fidelity.ke_threshold": 1e-5},
+                        "the fast preset's E x 0.3 and 0.6 T_R, stopped at KE* 1e-5: the converged stop"),
         "lammps_reference": ("lammps", {}, "LAMMPS, Δt 0.1 T_R, KE* 1e-4"),
     }},
 }
@@ -133,6 +135,16 @@ def _pm(st, spec):
     return f"{st.mean:+{spec}} ± {st.sd:{spec}} ({st.n})" if st.n > 1 else f"{st.mean:+{spec}} (1)"
 
 
+def _fisher(a, b) -> str:
+    """" (p = ...)": Fisher's exact test (two-sided) of the share of ordered beds in ``a`` against ``b`` (bools)."""
+    from scipy.stats import fisher_exact
+
+    if not a or not b:
+        return ""
+    table = [[sum(a), len(a) - sum(a)], [sum(b), len(b) - sum(b)]]
+    return f" (p = {fisher_exact(table)[1]:.2g})"
+
+
 def _ordered(r):
     return r.get("crystalline_fraction", 0.0) > ORDERED_FRACTION
 
@@ -155,8 +167,9 @@ def _table(recs, seeds, scene):
     ok = {k: r for k, r in recs.items() if r.get("status") == "settled"}
     conv = {s: ok.get(("converged", s)) for s in seeds}
     rows = ["| setting | what | φ | Z | Δφ vs converged | ΔZ vs converged | inside the budget | crystalline share "
-            "| beds ordered | CPU [s] | particle-steps |",
+            "| beds ordered (Fisher's p against converged) | CPU [s] | particle-steps |",
             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    conv_ordered = [_ordered(r) for r in conv.values() if r]
     for name, (engine, _, what) in settings_of(scene).items():
         mine = [ok[(name, s)] for s in seeds if (name, s) in ok]
         failed = [s for s in seeds if (name, s) in recs and (name, s) not in ok]
@@ -183,7 +196,47 @@ def _table(recs, seeds, scene):
         rows.append(f"| `{name}` | {what} | {phi.mean:.4f} ± {phi.sd:.4f} ({phi.n}) | {z.mean:.3f} ± {z.sd:.3f} ({z.n}) | "
                     f"{'' if name == 'converged' else _pm(dphi, '.4f')} | {'' if name == 'converged' else _pm(dz, '.3f')} | "
                     f"{inside}{' (failed: seeds ' + ', '.join(map(str, failed)) + ')' if failed else ''} | "
-                    f"{cryst.mean:.3f} ± {cryst.sd:.3f} | {sum(map(_ordered, mine))} of {len(mine)} | {cpu:.1f} | {steps:.3g} |")
+                    f"{cryst.mean:.3f} ± {cryst.sd:.3f} | {sum(map(_ordered, mine))} of {len(mine)}"
+                    f"{'' if name == 'converged' else _fisher(list(map(_ordered, mine)), conv_ordered)} | {cpu:.1f} | {steps:.3g} |")
+    return rows
+
+
+def state_table(recs, seeds, scene):
+    """φ and Z per setting over the ordered and over the disordered beds apart, and the difference
+    of each group's mean from converged's (unpaired: mean ± the s.e. of the difference).  Whether a
+    bed orders is chance; within one state the settings can be compared."""
+    import math
+
+    ok = {k: r for k, r in recs.items() if r.get("status") == "settled"}
+    rows = ["| setting | state | beds | φ | Z | Δφ vs converged, same state | ΔZ vs converged, same state |",
+            "|---|---|---|---|---|---|---|"]
+
+    def group(name, ordered):
+        return [ok[(name, s)] for s in seeds if (name, s) in ok and _ordered(ok[(name, s)]) == ordered]
+
+    def diff(a, b, spec):
+        if a.n == 0 or b.n == 0:
+            return "–"
+        if a.n < 2 or b.n < 2:
+            return f"{a.mean - b.mean:+{spec}} (a group of 1: no s.e.)"
+        return f"{a.mean - b.mean:+{spec}} ± {math.sqrt(a.sd ** 2 / a.n + b.sd ** 2 / b.n):{spec}}"
+
+    for ordered in (False, True):
+        conv = group("converged", ordered)
+        cphi = seed_statistics([r["packing_fraction"] for r in conv])
+        cz = seed_statistics([r["coordination_number"] for r in conv])
+        for name in settings_of(scene):
+            g = group(name, ordered)
+            if not g:
+                rows.append(f"| `{name}` | {'ordered' if ordered else 'disordered'} | 0 | | | | |")
+                continue
+            phi = seed_statistics([r["packing_fraction"] for r in g])
+            z = seed_statistics([r["coordination_number"] for r in g])
+            sd_phi = f" ± {phi.sd:.4f}" if phi.n > 1 else ""
+            sd_z = f" ± {z.sd:.3f}" if z.n > 1 else ""
+            rows.append(f"| `{name}` | {'ordered' if ordered else 'disordered'} | {len(g)} | {phi.mean:.4f}{sd_phi} | "
+                        f"{z.mean:.3f}{sd_z} | {'' if name == 'converged' else diff(phi, cphi, '.4f')} | "
+                        f"{'' if name == 'converged' else diff(z, cz, '.3f')} |")
     return rows
 
 
@@ -227,7 +280,11 @@ def make_report(seeds, scene, out=fv.CACHE):
              + (" Crystalline share: the spheres with at least 7 solid-like bonds (Steinhardt q6, ten Wolde's rule, "
                 f"`analysis.bond_order`); a bed counts as ordered above {ORDERED_FRACTION:g}."
                 if STUDIES[scene]["bond_order"] else ""), "", command(scene, seeds), ""]
-    lines += table(recs, seeds, scene) + ["", "## Every run", ""] + per_run(recs, seeds, scene) + [""]
+    lines += table(recs, seeds, scene)
+    if STUDIES[scene]["bond_order"]:
+        lines += ["", f"## Ordered and disordered beds apart (ordered: crystalline share > {ORDERED_FRACTION:g})", ""]
+        lines += state_table(recs, seeds, scene)
+    lines += ["", "## Every run", ""] + per_run(recs, seeds, scene) + [""]
     marker = "<!-- hand-written below -->"
     old = open(report).read() if os.path.exists(report) else ""
     if marker in old:
