@@ -73,7 +73,9 @@ STUDIES = {
     "mono_frictionless": {"report": "frictionless.md", "title": "Mono-sized frictionless spheres: how often a bed orders",
                           "bond_order": True, "settings": {
         "converged": ("yade", fv.CONVERGED, "Δt 0.05 T_R, KE* 1e-5 (what the errors are against)"),
-        "reference": ("yade", {}, "Δt 0.1 T_R, KE* 1e-4 (the scene as written; what the fast preset falls back to)"),
+        "reference": ("yade", {}, "Δt 0.1 T_R, KE* 1e-4 (the scene as written; the fast preset's fallback until 22 Dec)"),
+        "reference_ke1e-5": ("yade", {"stopping.ke_threshold": 1e-5},
+                             "Δt 0.1 T_R, KE* 1e-5: the converged stop alone (the low-friction fallback since 22 Dec)"),
         "fast_without_fallback": ("yade", WITHOUT_FALLBACK, "the fast preset's own settings (E x 0.3, 0.6 T_R, KE* 1e-3), "
                                                             "its low-friction fallback skipped"),
         "fast_ke1e-5": ("yade", {"fidelity.preset": "fast", "fidelity.ke_threshold": 1e-5},

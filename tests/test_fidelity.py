@@ -225,11 +225,12 @@ def test_a_frictionless_scene_falls_back_to_its_reference_settings_and_says_why(
     x = fidelity.settings(fast)
     assert x.stiffness_factor == 1.0 and fast.materials["PA12_soft"].youngs_modulus == 1.7e6
     assert fast.time_step.value == pytest.approx(laws.scene_time_step(frictionless), rel=1e-12)
-    assert fast.stopping.ke_threshold == frictionless.stopping.ke_threshold == 1e-4
+    # stopped at the converged KE* (frictionless beds at the scene's 1e-4 stop before they jam)
+    assert frictionless.stopping.ke_threshold == 1e-4 and fast.stopping.ke_threshold == 1e-5
     rec = fidelity.record(fast)
     assert rec["preset"] == "fast" and rec["fallback"].startswith("low friction")
-    assert rec["predicted_error"]["point"] == fidelity.PREDICTED_ERROR["reference"]["point"]
-    assert fidelity.governing_rules(fast) == "fallback to reference settings: low friction"
+    assert rec["predicted_error"]["point"] == fidelity.PREDICTED_ERROR["low_friction"]["point"]
+    assert fidelity.governing_rules(fast) == "fallback to reference settings, KE* 1e-05: low friction"
     # at the calibrated friction limit the preset applies; an explicit override is the user's choice
     assert fidelity.settings(fast.with_overrides({"materials.PA12_soft.friction": 0.1})).stiffness_factor < 1.0
     over = fast.with_overrides({"fidelity": {"preset": "fast", "time_step_fraction": 0.4}})

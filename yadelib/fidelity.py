@@ -50,7 +50,10 @@ walled box, a PA12/glass mixture of size ratio 3, coarse glass at mu = 0.3, the 
 256 spheres; 160-256 spheres, so one bed's window s.e. is 0.003-0.017 in φ and 0.04-0.4 in Z).
 Two scenes were outside, each caught by a **fallback** rule (``fallback_reason``: the fast
 preset then runs the scene at its reference settings, and the record says why): mono-sized
-frictionless spheres (the fast beds crystallise, Δφ +0.08, ΔZ +3.5): every material mu < 0.1;
+frictionless spheres (12 seeds, reports/fidelity/frictionless.md: the fast settings ordered 1 bed
+of 12 against the converged run's 7, and their disordered beds stopped 0.6 below converged's Z):
+every material mu < 0.1, run at the reference Δt and stopped at ``LOW_FRICTION_KE_THRESHOLD`` =
+1e-5, since the reference settings' KE* 1e-4 leaves a disordered frictionless bed 0.24 short in Z;
 the PA12/glass mixture (not softened, ΔZ -0.49): the impact overlap as written > 3.7 % of d_min.
 Made again with 3 seeds (reports/fidelity/README.md): fast inside in the mean on the reference
 bench and coarse glass (seed scatter of the same order as the budget), the metal powder
@@ -86,6 +89,10 @@ ADHESIVE_FALLBACK_FRACTION = 0.1
 """Δt / T_R above ``FAST_MAX_BOND_NUMBER``: the reference rule's fraction."""
 CALIBRATED_MIN_FRICTION = 0.1
 """Below this Coulomb friction (every material) the fast preset falls back to reference settings."""
+LOW_FRICTION_KE_THRESHOLD = 1e-5
+"""KE* threshold of the low-friction fallback (the converged run's): at the reference settings' 1e-4 a
+disordered frictionless bed stops before it is jammed, Z 0.24 +- 0.07 below converged; at 1e-5 it is
++0.06 +- 0.04, with the same share of ordered beds (reports/fidelity/frictionless.md, 12 seeds)."""
 CALIBRATED_MAX_IMPACT_OVERLAP = 0.037
 """Above this impact overlap / d_min of the scene as written the fast preset falls back to reference
 settings: the calibration's softest point (E x 0.1, overlap 3.7 %) sat on the Z budget's edge."""
@@ -97,6 +104,9 @@ PREDICTED_ERROR = {
              "point": "fast_dt0.6 (E x 0.3, 0.6 T_R, KE* 1e-3), 8 runs"},
     "reference": {"packing_fraction": (0.0012, None), "coordination_number": (0.001, None),
                   "point": "default (0.1 T_R, KE* 1e-4), 3 seeds"},
+    "low_friction": {"packing_fraction": (0.0014, 0.0027), "coordination_number": (0.060, 0.038),
+                     "point": "mono-sized frictionless spheres at 0.1 T_R, KE* 1e-5, the disordered beds (6 against 5 "
+                              "converged; 12 seeds each, 6 and 7 ordered), reports/fidelity/frictionless.md"},
 }
 VALIDATION = ("calibrated on the reference scene; validated on five small scenes (reports/fidelity/validation.md), "
               "whose windows resolve large errors only; low friction and an impact overlap above 3.7 % fall back "
@@ -214,7 +224,8 @@ class Settings:
 
     def record(self) -> dict:
         """Plain data for a bed's provenance, with the predicted error and its source."""
-        calibrated = "reference" if self.fallback else self.preset
+        calibrated = ("low_friction" if self.fallback.startswith("low friction") else
+                      "reference" if self.fallback else self.preset)
         pred = PREDICTED_ERROR[calibrated] if not self.overridden else None
         return {
             "preset": self.preset, "stiffness_factor": self.stiffness_factor, "time_step_s": self.time_step,
@@ -241,8 +252,10 @@ def fallback_reason(given) -> str:
     mu = max(m.friction for m in given.materials.values())
     if mu < CALIBRATED_MIN_FRICTION:
         return (f"low friction (mu = {mu:g} < {CALIBRATED_MIN_FRICTION:g} for every material): a frictionless bed's "
-                "ordering and Z follow the contact stiffness and the time step (validation: mono-sized frictionless "
-                "spheres, fast Δφ +0.08, ΔZ +3.5 against converged, 2 seeds); the calibration has mu = 0.5")
+                "ordering and Z follow the contact stiffness, the time step and the stop (mono-sized frictionless "
+                "spheres, 12 seeds: the fast settings ordered 1 bed against the converged run's 7, p = 0.03, and "
+                "their disordered beds stopped 0.6 below converged's Z); the calibration has mu = 0.5. The "
+                f"reference settings run, stopped at KE* {LOW_FRICTION_KE_THRESHOLD:g}")
     overlap = impact_overlap_fraction(given)
     if overlap > CALIBRATED_MAX_IMPACT_OVERLAP and not has_adhesion(given):  # adhesion has its own rules
         return (f"impact overlap above the calibrated range ({overlap:.2%} of d_min as written > "
@@ -258,7 +271,9 @@ def fast_settings(given, overrides: dict) -> tuple:
     problems = []
     reason = "" if overrides else fallback_reason(given)
     if reason:  # fall back to the scene's reference settings, recorded as such
-        return dataclasses.replace(reference_settings(given), preset="fast", overridden=(), fallback=reason,
+        ref = reference_settings(given)
+        ke = min(ref.ke_threshold, LOW_FRICTION_KE_THRESHOLD) if reason.startswith("low friction") else ref.ke_threshold
+        return dataclasses.replace(ref, preset="fast", overridden=(), fallback=reason, ke_threshold=ke,
                                    time_step_rule="fixed: the reference rule's time step (fallback)"), problems
     f = overrides.get("stiffness_factor") or computed_stiffness_factor(given)
     soft = softened(given, f)
@@ -340,7 +355,8 @@ def governing_rules(scene) -> str:
     if x.preset != "fast":
         return "-"
     if x.fallback:
-        return "fallback to reference settings: " + x.fallback.split(" (")[0]  # the rule's name
+        stop = f", KE* {x.ke_threshold:g}" if x.ke_threshold != given_scene(scene).stopping.ke_threshold else ""
+        return f"fallback to reference settings{stop}: " + x.fallback.split(" (")[0]  # the rule's name
     raw = (impact_overlap_fraction(given_scene(scene)) / FAST_IMPACT_OVERLAP) ** 2.5
     rules = ["stiffness override" if "stiffness_factor" in x.overridden else
              "not softened (adhesion)" if has_adhesion(scene) and raw < 1 else
