@@ -22,9 +22,10 @@ Reference values, l = 6, first shell only:
 - simple cubic (6): 0.3536.
 
 In a perfect fcc, hcp or bcc lattice every sphere is crystalline. In simple cubic none is:
-a sphere there has only 6 bonds, fewer than the 7 solid-like bonds the rule asks for. In a random packing the global Q_6 falls as
-1 / sqrt(bonds) (a few hundredths for some hundred spheres), the local q_6 lies near 0.3-0.45,
-and a few per cent of the spheres count as crystalline.
+a sphere there has only 6 bonds, fewer than the 7 solid-like bonds the rule asks for. In a
+random packing the global Q_6 falls as 1 / sqrt(bonds) (0.03-0.08 for some hundred spheres in
+the suite's beds), the local q_6 lies near 0.37-0.42, and few spheres if any count as
+crystalline (none in the poured reference beds; up to 15 % in disordered frictionless ones).
 
 The default cutoff is 1.2 (R_i + R_j). It keeps the touching and nearly touching neighbours of a
 dense packing and stops short of the second shell (at sqrt(2) d in fcc and sqrt(3) d in a

@@ -24,7 +24,7 @@ reference and converged runs of one serve both.  φ and Z are measured at the va
 converged run.
 
     OMP_NUM_THREADS=1 nice -n 10 /usr/bin/python3 benchmarks/fidelity_fallbacks.py --scene bimodal --seeds 1 2 3
-    OMP_NUM_THREADS=1 nice -n 10 /usr/bin/python3 benchmarks/fidelity_fallbacks.py --scene mono_frictionless --seeds 1 2 3 4 5 6 7 8 9 10
+    OMP_NUM_THREADS=1 nice -n 10 /usr/bin/python3 benchmarks/fidelity_fallbacks.py --scene mono_frictionless --seeds 1 2 3 4 5 6 7 8 9 10 11 12
     /usr/bin/python3 benchmarks/fidelity_fallbacks.py --scene bimodal --report   # the page from the cache only
 """
 from __future__ import annotations
