@@ -24,7 +24,7 @@ reference and converged runs of one serve both.  φ and Z are measured at the va
 converged run.
 
     OMP_NUM_THREADS=1 nice -n 10 /usr/bin/python3 benchmarks/fidelity_fallbacks.py --scene bimodal --seeds 1 2 3
-    OMP_NUM_THREADS=1 nice -n 10 /usr/bin/python3 benchmarks/fidelity_fallbacks.py --scene mono_frictionless --seeds 1 2 3 4 5 6 7 8 9 10 11 12
+    OMP_NUM_THREADS=1 nice -n 10 /usr/bin/python3 benchmarks/fidelity_fallbacks.py --scene mono_frictionless --seeds $(seq 1 22)
     /usr/bin/python3 benchmarks/fidelity_fallbacks.py --scene bimodal --report   # the page from the cache only
 """
 from __future__ import annotations
@@ -86,6 +86,8 @@ STUDIES = {
 
 ORDERED_FRACTION = 0.5
 """A bed counts as ordered when more than this share of its window's spheres is crystalline."""
+STATES = (("disordered", 0.0, 0.25), ("partly ordered", 0.25, 0.9), ("ordered", 0.9, 1.01))
+"""The state table's groups by crystalline share [low, high): most beds lie below 0.25 or above 0.9."""
 
 
 def settings_of(scene):
@@ -210,11 +212,13 @@ def state_table(recs, seeds, scene):
     import math
 
     ok = {k: r for k, r in recs.items() if r.get("status") == "settled"}
-    rows = ["| setting | state | beds | φ | Z | Δφ vs converged, same state | ΔZ vs converged, same state |",
+    rows = ["| setting | state (crystalline share) | beds | φ | Z | Δφ vs converged, same state | ΔZ vs converged, same state |",
             "|---|---|---|---|---|---|---|"]
 
-    def group(name, ordered):
-        return [ok[(name, s)] for s in seeds if (name, s) in ok and _ordered(ok[(name, s)]) == ordered]
+    def group(name, state):
+        low, high = next((lo, hi) for st, lo, hi in STATES if st == state)
+        return [ok[(name, s)] for s in seeds if (name, s) in ok
+                and low <= ok[(name, s)].get("crystalline_fraction", float("nan")) < high]
 
     def diff(a, b, spec):
         if a.n == 0 or b.n == 0:
@@ -223,20 +227,21 @@ def state_table(recs, seeds, scene):
             return f"{a.mean - b.mean:+{spec}} (a group of 1: no s.e.)"
         return f"{a.mean - b.mean:+{spec}} ± {math.sqrt(a.sd ** 2 / a.n + b.sd ** 2 / b.n):{spec}}"
 
-    for ordered in (False, True):
-        conv = group("converged", ordered)
+    for state, low, high in STATES:
+        label = f"{state} ({low:g}–{min(high, 1):g})"
+        conv = group("converged", state)
         cphi = seed_statistics([r["packing_fraction"] for r in conv])
         cz = seed_statistics([r["coordination_number"] for r in conv])
         for name in settings_of(scene):
-            g = group(name, ordered)
+            g = group(name, state)
             if not g:
-                rows.append(f"| `{name}` | {'ordered' if ordered else 'disordered'} | 0 | | | | |")
+                rows.append(f"| `{name}` | {label} | 0 | | | | |")
                 continue
             phi = seed_statistics([r["packing_fraction"] for r in g])
             z = seed_statistics([r["coordination_number"] for r in g])
             sd_phi = f" ± {phi.sd:.4f}" if phi.n > 1 else ""
             sd_z = f" ± {z.sd:.3f}" if z.n > 1 else ""
-            rows.append(f"| `{name}` | {'ordered' if ordered else 'disordered'} | {len(g)} | {phi.mean:.4f}{sd_phi} | "
+            rows.append(f"| `{name}` | {label} | {len(g)} | {phi.mean:.4f}{sd_phi} | "
                         f"{z.mean:.3f}{sd_z} | {'' if name == 'converged' else diff(phi, cphi, '.4f')} | "
                         f"{'' if name == 'converged' else diff(z, cz, '.3f')} |")
     return rows
@@ -284,7 +289,7 @@ def make_report(seeds, scene, out=fv.CACHE):
                 if STUDIES[scene]["bond_order"] else ""), "", command(scene, seeds), ""]
     lines += table(recs, seeds, scene)
     if STUDIES[scene]["bond_order"]:
-        lines += ["", f"## Ordered and disordered beds apart (ordered: crystalline share > {ORDERED_FRACTION:g})", ""]
+        lines += ["", "## Disordered, partly ordered and ordered beds apart (by crystalline share)", ""]
         lines += state_table(recs, seeds, scene)
     lines += ["", "## Every run", ""] + per_run(recs, seeds, scene) + [""]
     marker = "<!-- hand-written below -->"

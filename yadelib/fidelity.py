@@ -50,10 +50,10 @@ walled box, a PA12/glass mixture of size ratio 3, coarse glass at mu = 0.3, the 
 256 spheres; 160-256 spheres, so one bed's window s.e. is 0.003-0.017 in φ and 0.04-0.4 in Z).
 Two scenes were outside, each caught by a **fallback** rule (``fallback_reason``: the fast
 preset then runs the scene at its reference settings, and the record says why): mono-sized
-frictionless spheres (12 seeds, reports/fidelity/frictionless.md: the fast settings ordered 1 bed
-of 12 against the converged run's 7, and their disordered beds stopped 0.6 below converged's Z):
+frictionless spheres (22 seeds, reports/fidelity/frictionless.md: the fast settings ordered 3 beds
+of 22 against the converged run's 12, and their disordered beds stopped 0.67 below converged's Z):
 every material mu < 0.1, run at the reference Δt and stopped at ``LOW_FRICTION_KE_THRESHOLD`` =
-1e-5, since the reference settings' KE* 1e-4 leaves a disordered frictionless bed 0.24 short in Z;
+1e-5, since the reference settings' KE* 1e-4 leaves a disordered frictionless bed 0.23 short in Z;
 the PA12/glass mixture (not softened, ΔZ -0.49): the impact overlap as written > 3.7 % of d_min.
 Made again with 3 seeds (reports/fidelity/README.md): fast inside in the mean on the reference
 bench and coarse glass (seed scatter of the same order as the budget), the metal powder
@@ -91,8 +91,8 @@ CALIBRATED_MIN_FRICTION = 0.1
 """Below this Coulomb friction (every material) the fast preset falls back to reference settings."""
 LOW_FRICTION_KE_THRESHOLD = 1e-5
 """KE* threshold of the low-friction fallback (the converged run's): at the reference settings' 1e-4 a
-disordered frictionless bed stops before it is jammed, Z 0.24 +- 0.07 below converged; at 1e-5 it is
-+0.06 +- 0.04, with the same share of ordered beds (reports/fidelity/frictionless.md, 12 seeds)."""
+disordered frictionless bed stops before it is jammed, Z 0.23 +- 0.04 below converged; at 1e-5 it is
++0.02 +- 0.03, with the same share of ordered beds (reports/fidelity/frictionless.md, 22 seeds)."""
 CALIBRATED_MAX_IMPACT_OVERLAP = 0.037
 """Above this impact overlap / d_min of the scene as written the fast preset falls back to reference
 settings: the calibration's softest point (E x 0.1, overlap 3.7 %) sat on the Z budget's edge."""
@@ -104,9 +104,10 @@ PREDICTED_ERROR = {
              "point": "fast_dt0.6 (E x 0.3, 0.6 T_R, KE* 1e-3), 8 runs"},
     "reference": {"packing_fraction": (0.0012, None), "coordination_number": (0.001, None),
                   "point": "default (0.1 T_R, KE* 1e-4), 3 seeds"},
-    "low_friction": {"packing_fraction": (0.0014, 0.0027), "coordination_number": (0.060, 0.038),
-                     "point": "mono-sized frictionless spheres at 0.1 T_R, KE* 1e-5, the disordered beds (6 against 5 "
-                              "converged; 12 seeds each, 6 and 7 ordered), reports/fidelity/frictionless.md"},
+    "low_friction": {"packing_fraction": (0.0007, 0.0015), "coordination_number": (0.023, 0.025),
+                     "point": "mono-sized frictionless spheres at 0.1 T_R, KE* 1e-5, the disordered beds (crystalline "
+                              "share < 0.25: 10 against 10 converged; 22 seeds each, 10 and 12 with a share > 0.5), "
+                              "reports/fidelity/frictionless.md"},
 }
 VALIDATION = ("calibrated on the reference scene; validated on five small scenes (reports/fidelity/validation.md), "
               "whose windows resolve large errors only; low friction and an impact overlap above 3.7 % fall back "
@@ -253,8 +254,8 @@ def fallback_reason(given) -> str:
     if mu < CALIBRATED_MIN_FRICTION:
         return (f"low friction (mu = {mu:g} < {CALIBRATED_MIN_FRICTION:g} for every material): a frictionless bed's "
                 "ordering and Z follow the contact stiffness, the time step and the stop (mono-sized frictionless "
-                "spheres, 12 seeds: the fast settings ordered 1 bed against the converged run's 7, p = 0.03, and "
-                "their disordered beds stopped 0.6 below converged's Z); the calibration has mu = 0.5. The "
+                "spheres, 22 seeds: the fast settings ordered 3 beds against the converged run's 12, p = 0.01, and "
+                "their disordered beds stopped 0.67 below converged's Z); the calibration has mu = 0.5. The "
                 f"reference settings run, stopped at KE* {LOW_FRICTION_KE_THRESHOLD:g}")
     overlap = impact_overlap_fraction(given)
     if overlap > CALIBRATED_MAX_IMPACT_OVERLAP and not has_adhesion(given):  # adhesion has its own rules
