@@ -42,7 +42,7 @@ from scipy.special import sph_harm
 from yadelib import geometry
 
 from ._base import Compute, result
-from .packing import BulkWindow, bulk_window
+from .packing import window_members
 
 DEFAULT_CUTOFF = 1.2
 """Neighbour distance / (R_i + R_j): the first shell of a dense packing."""
@@ -123,13 +123,7 @@ class BondOrder(Compute):
         solid = d > self.solid_bond_threshold
         solid_bonds = np.bincount(np.concatenate([i[solid], j[solid]]), minlength=n)
         crystalline = (solid_bonds >= self.min_solid_bonds) & (count > 0)
-        if isinstance(self.window_spec, str):
-            if self.window_spec != "all":
-                raise ValueError(f"BondOrder window={self.window_spec!r}: must be a BulkWindow, None or 'all'")
-            inside = np.ones(n, bool)
-        else:
-            window = self.window_spec if isinstance(self.window_spec, BulkWindow) else bulk_window(bed, **self.window_options)
-            inside = window.contains(bed.positions)
+        _, inside = window_members(bed, self.window_spec, self.window_options, "BondOrder")
         counted = inside.sum()
         bonds_in = count[inside].sum()
         self._global_order = float(_invariant(qsum[inside].sum(axis=0) / bonds_in, l)) if bonds_in > 0 else float("nan")

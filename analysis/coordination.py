@@ -40,7 +40,7 @@ from yadelib import geometry
 from yadelib.bed import FLOOR, WALL_NAMES, X_HIGH, X_LOW, Y_HIGH, Y_LOW
 
 from ._base import Compute, result
-from .packing import BulkWindow, bulk_window
+from .packing import window_members
 
 
 def geometric_contacts(bed, gap=0.0):
@@ -121,13 +121,7 @@ class CoordinationNumber(Compute):
         z = np.bincount(pairs.ravel(), minlength=n) if len(pairs) else np.zeros(n, int)
         w = np.bincount(wi, minlength=n) if len(wi) else np.zeros(n, int)
         floor = np.bincount(wi[wc == FLOOR], minlength=n) if len(wi) else np.zeros(n, int)
-        if isinstance(self.window_spec, str):
-            if self.window_spec != "all":
-                raise ValueError(f"CoordinationNumber window={self.window_spec!r}: must be a BulkWindow, None or 'all'")
-            window, inside = None, np.ones(n, bool)
-        else:
-            window = self.window_spec if isinstance(self.window_spec, BulkWindow) else bulk_window(bed, **self.window_options)
-            inside = window.contains(bed.positions)
+        window, inside = window_members(bed, self.window_spec, self.window_options, "CoordinationNumber")
         zc, wcnt = z[inside], w[inside]
         rattler = (zc + wcnt) < 2
         self._particle_contacts, self._wall_contacts, self._floor_contacts = z, w, floor

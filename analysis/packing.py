@@ -159,6 +159,19 @@ def bulk_window(bed, margin=None, floor_margin=None, top_margin=None, wall_margi
     return BulkWindow(low=low, high=high, periods=_periods(bed))
 
 
+def window_members(bed, window, window_options, owner):
+    """(the window, or None for ``"all"``; mask (N,) of the spheres whose centres lie in it) of a
+    statistic's ``window`` argument: a :class:`BulkWindow`, None for
+    ``bulk_window(bed, **window_options)``, or ``"all"`` (every sphere).  ``owner`` names the
+    statistic in the error a bad ``window`` raises."""
+    if isinstance(window, str):
+        if window != "all":
+            raise ValueError(f"{owner} window={window!r}: must be a BulkWindow, None or 'all'")
+        return None, np.ones(bed.n, bool)
+    window = window if isinstance(window, BulkWindow) else bulk_window(bed, **window_options)
+    return window, window.contains(bed.positions)
+
+
 class PackingFraction(Compute):
     """Packing fraction phi and porosity 1 - phi of a bed in a window (module docstring).
 
