@@ -96,6 +96,8 @@ def test_summary_dict_and_bad_parameters():
         BondOrder(cutoff=0, window="all").compute(fcc_bed())
     with pytest.raises(ValueError, match="periodic length along x"):  # 2 cells of 1: a bond could wrap twice
         BondOrder(window="all").compute(simple_cubic_bed(cells=(2, 6, 3)))
+    with pytest.raises(ValueError, match="BondOrder window='bulk'"):
+        BondOrder(window="bulk").compute(fcc_bed())
     with pytest.raises(ValueError, match="degree"):
         BondOrder(degree=0)
     with pytest.raises(ValueError, match="min_solid_bonds"):
