@@ -307,7 +307,7 @@ def main():
     ap.add_argument("--settings", nargs="+", default=None, help="the study's settings to run (default: all)")
     ap.add_argument("--out", default=fv.CACHE)
     ap.add_argument("--report", action="store_true", help="only write the page from the cache")
-    ap.add_argument("--until", default=None, help="HH:MM: start no new run after this time")
+    ap.add_argument("--until", type=speed_error.until_clock, default=None, help="HH:MM: start no new run after this time")
     a = ap.parse_args()
     names = a.settings or list(settings_of(a.scene))
     unknown = [n for n in names if n not in settings_of(a.scene)]
@@ -316,10 +316,7 @@ def main():
               f"({', '.join(settings_of(a.scene))})", file=sys.stderr)
         sys.exit(2)
     if not a.report:
-        stop = None
-        if a.until:
-            hh, mm = map(int, a.until.split(":"))
-            stop = _dt.datetime.now().replace(hour=hh, minute=mm, second=0)
+        stop = speed_error.stop_time(a.until)
         for seed in a.seeds:
             for name in names:
                 if stop and _dt.datetime.now() > stop:

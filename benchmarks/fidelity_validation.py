@@ -501,7 +501,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default=CACHE)
     ap.add_argument("--report", action="store_true", help="only write the report from the cache")
-    ap.add_argument("--until", default=None, help="HH:MM: start no new run after this time")
+    ap.add_argument("--until", type=speed_error.until_clock, default=None, help="HH:MM: start no new run after this time")
     ap.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS))
     ap.add_argument("--paired", type=int, default=0, metavar="N",
                     help="only time N pairs (YADE fast, LAMMPS reference) per --paired-seeds seed of each "
@@ -519,10 +519,7 @@ def main():
             print("\n".join(paired_table(paired_rows(a.out))), flush=True)
         return
     if not a.report:
-        stop = None
-        if a.until:
-            hh, mm = map(int, a.until.split(":"))
-            stop = _dt.datetime.now().replace(hour=hh, minute=mm, second=0)
+        stop = speed_error.stop_time(a.until)
         for engine, name, setting, seed, scene in jobs(a.seeds):
             if os.path.exists(record_path(engine, name, setting, seed, scene, a.out)):
                 continue

@@ -288,6 +288,25 @@ def run_one(engine, scene_path, out_json, label):
     atomic_write(out_json, json.dumps(rec))
 
 
+def until_clock(text):
+    """argparse type of the studies' ``--until``: "HH:MM", a time of day, returned as given."""
+    try:
+        hh, mm = map(int, text.split(":"))
+        _dt.time(hh, mm)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be HH:MM, a time of day (00:00 to 23:59)") from None
+    return text
+
+
+def stop_time(until):
+    """Today at ``until`` ("HH:MM", checked by ``until_clock``), after which a study starts no new
+    run; None without one."""
+    if not until:
+        return None
+    hh, mm = map(int, until.split(":"))
+    return _dt.datetime.now().replace(hour=hh, minute=mm, second=0)
+
+
 def launch(engine, scene, label, out, log=print, name=None):
     """Run one point in a subprocess unless its JSON exists; returns the record."""
     from yadelib.config import save_scene
@@ -719,7 +738,7 @@ def main():
     ap.add_argument("--run-one", nargs=4, metavar=("ENGINE", "SCENE", "JSON", "LABEL"), help=argparse.SUPPRESS)
     ap.add_argument("--out", default=CACHE)
     ap.add_argument("--report", action="store_true", help="only write the report from the cache")
-    ap.add_argument("--until", default=None, help="HH:MM: start no new run after this time")
+    ap.add_argument("--until", type=until_clock, default=None, help="HH:MM: start no new run after this time")
     ap.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS))
     ap.add_argument("--only", nargs="+", default=None, help="point names to run")
     a = ap.parse_args()
@@ -727,10 +746,7 @@ def main():
         run_one(*a.run_one)
         return
     if not a.report:
-        stop = None
-        if a.until:
-            hh, mm = map(int, a.until.split(":"))
-            stop = _dt.datetime.now().replace(hour=hh, minute=mm, second=0)
+        stop = stop_time(a.until)
         # the job list is re-read after every run, so reference_fast.toml may change meanwhile
         while True:
             todo = [j for j in jobs(a.seeds) if (not a.only or j[1] in a.only)
