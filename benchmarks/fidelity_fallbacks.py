@@ -44,7 +44,7 @@ import fidelity_validation as fv  # noqa: E402
 import speed_error  # noqa: E402
 from analysis.statistics import seed_statistics  # noqa: E402
 from yadelib import fidelity  # noqa: E402
-from yadelib.fileio import atomic_write  # noqa: E402
+from yadelib.fileio import write_report_page  # noqa: E402
 
 
 def unsoftened_fast(fraction):
@@ -133,12 +133,6 @@ def collect(seeds, scene, out=fv.CACHE):
     return recs
 
 
-def _pm(st, spec):
-    if st is None or st.n == 0:
-        return "–"
-    return f"{st.mean:+{spec}} ± {st.sd:{spec}} ({st.n})" if st.n > 1 else f"{st.mean:+{spec}} (1)"
-
-
 def _fisher(a, b) -> str:
     """" (p = ...)": Fisher's exact test (two-sided) of the share of ordered beds in ``a`` against ``b`` (bools)."""
     from scipy.stats import fisher_exact
@@ -198,7 +192,7 @@ def _table(recs, seeds, scene):
         cpu = sum(r["cpu_time_s"] for r in mine) / len(mine)
         steps = sum(r["particle_steps"] for r in mine) / len(mine)
         rows.append(f"| `{name}` | {what} | {phi.mean:.4f} ± {phi.sd:.4f} ({phi.n}) | {z.mean:.3f} ± {z.sd:.3f} ({z.n}) | "
-                    f"{'' if name == 'converged' else _pm(dphi, '.4f')} | {'' if name == 'converged' else _pm(dz, '.3f')} | "
+                    f"{'' if name == 'converged' else fv._pm(dphi, '.4f')} | {'' if name == 'converged' else fv._pm(dz, '.3f')} | "
                     f"{inside}{' (failed: seeds ' + ', '.join(map(str, failed)) + ')' if failed else ''} | "
                     f"{cryst.mean:.3f} ± {cryst.sd:.3f} | {sum(map(_ordered, mine))} of {len(mine)}"
                     f"{'' if name == 'converged' else _fisher(list(map(_ordered, mine)), conv_ordered)} | {cpu:.1f} | {steps:.3g} |")
@@ -291,12 +285,8 @@ def make_report(seeds, scene, out=fv.CACHE):
     if STUDIES[scene]["bond_order"]:
         lines += ["", "## Disordered, partly ordered and ordered beds apart (by crystalline share)", ""]
         lines += state_table(recs, seeds, scene)
-    lines += ["", "## Every run", ""] + per_run(recs, seeds, scene) + [""]
-    marker = "<!-- hand-written below -->"
-    old = open(report).read() if os.path.exists(report) else ""
-    if marker in old:
-        lines += [marker + old.split(marker, 1)[1].rstrip("\n")]
-    atomic_write(report, "\n".join(lines) + "\n")
+    lines += ["", "## Every run", ""] + per_run(recs, seeds, scene)
+    write_report_page(report, "\n".join(lines) + "\n")
     return recs
 
 
