@@ -89,6 +89,8 @@ ADHESIVE_FALLBACK_FRACTION = 0.1
 """Δt / T_R above ``FAST_MAX_BOND_NUMBER``: the reference rule's fraction."""
 CALIBRATED_MIN_FRICTION = 0.1
 """Below this Coulomb friction (every material) the fast preset falls back to reference settings."""
+LOW_FRICTION = "low friction"
+"""The name of the low-friction fallback rule: the start of its ``fallback_reason``."""
 LOW_FRICTION_KE_THRESHOLD = 1e-5
 """KE* threshold of the low-friction fallback (the converged run's): at the reference settings' 1e-4 a
 disordered frictionless bed stops before it is jammed, Z 0.23 +- 0.04 below converged; at 1e-5 it is
@@ -225,7 +227,7 @@ class Settings:
 
     def record(self) -> dict:
         """Plain data for a bed's provenance, with the predicted error and its source."""
-        calibrated = ("low_friction" if self.fallback.startswith("low friction") else
+        calibrated = ("low_friction" if self.fallback.startswith(LOW_FRICTION) else
                       "reference" if self.fallback else self.preset)
         pred = PREDICTED_ERROR[calibrated] if not self.overridden else None
         return {
@@ -252,7 +254,7 @@ def fallback_reason(given) -> str:
     the stiffness as written (the preset would not soften, only coarsen Δt and KE*)."""
     mu = max(m.friction for m in given.materials.values())
     if mu < CALIBRATED_MIN_FRICTION:
-        return (f"low friction (mu = {mu:g} < {CALIBRATED_MIN_FRICTION:g} for every material): a frictionless bed's "
+        return (f"{LOW_FRICTION} (mu = {mu:g} < {CALIBRATED_MIN_FRICTION:g} for every material): a frictionless bed's "
                 "ordering and Z follow the contact stiffness, the time step and the stop (mono-sized frictionless "
                 "spheres, 22 seeds: the fast settings ordered 3 beds against the converged run's 12, p = 0.01, and "
                 "their disordered beds stopped 0.67 below converged's Z); the calibration has mu = 0.5. The "
@@ -273,7 +275,7 @@ def fast_settings(given, overrides: dict) -> tuple:
     reason = "" if overrides else fallback_reason(given)
     if reason:  # fall back to the scene's reference settings, recorded as such
         ref = reference_settings(given)
-        ke = min(ref.ke_threshold, LOW_FRICTION_KE_THRESHOLD) if reason.startswith("low friction") else ref.ke_threshold
+        ke = min(ref.ke_threshold, LOW_FRICTION_KE_THRESHOLD) if reason.startswith(LOW_FRICTION) else ref.ke_threshold
         return dataclasses.replace(ref, preset="fast", overridden=(), fallback=reason, ke_threshold=ke,
                                    time_step_rule="fixed: the reference rule's time step (fallback)"), problems
     f = overrides.get("stiffness_factor") or computed_stiffness_factor(given)
