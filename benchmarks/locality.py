@@ -171,7 +171,9 @@ def collider_point(factor, sim_time, target_interv, out_dir):
             "contacts_per_particle_end": O.interactions.countReal() / max(len(dep.ys.sphere_ids), 1)}
 
 
-def launch(args, path, extra_env=None):
+def launch(args, path, extra_env=None, extra=None):
+    """Run one point (``args``) in a subprocess with ``extra_env`` added, unless its record ``path``
+    exists; the record, with ``extra`` fields and the load at start, is written once."""
     if os.path.exists(path):
         return json.load(open(path))
     os.makedirs(OUT, exist_ok=True)
@@ -183,7 +185,7 @@ def launch(args, path, extra_env=None):
         print(f"{args} failed: {proc.stderr[-1500:]}", flush=True)
         return None
     rec = json.loads(proc.stdout.strip().splitlines()[-1])
-    rec["load_at_start"] = load
+    rec.update(extra or {}, load_at_start=load)
     atomic_write(path, json.dumps(rec))
     print(json.dumps(rec), flush=True)
     return rec
@@ -297,11 +299,8 @@ def main():
             for rep in range(1, a.repeats + 1):
                 for alloc in a.malloc:
                     name = f"malloc-{kx}x{ky}-{alloc}-r{rep}"
-                    rec = launch({"kind": "steps", "bed": bed, "kx": kx, "ky": ky, "order": "zsort", "sorted": False},
-                                 os.path.join(OUT, name + ".json"), ALLOCATORS[alloc][0])
-                    if rec is not None and "allocator" not in rec:
-                        rec["allocator"] = alloc
-                        atomic_write(os.path.join(OUT, name + ".json"), json.dumps(rec))
+                    launch({"kind": "steps", "bed": bed, "kx": kx, "ky": ky, "order": "zsort", "sorted": False},
+                           os.path.join(OUT, name + ".json"), ALLOCATORS[alloc][0], {"allocator": alloc})
         print(malloc_table())
         if not (a.steps or a.collider):
             return
